@@ -1,0 +1,18 @@
+"""gaitsim: MuJoCo simulation and validation of optimised biped walking gaits."""
+
+from gaitsim.coordinates import PaperCoordinates
+from gaitsim.errors import GaitsimError, ModelError, PhysicsDivergenceError, TrajectoryError
+from gaitsim.models import Biped, load_model, model_names
+
+__all__ = [
+    "Biped",
+    "GaitsimError",
+    "ModelError",
+    "PaperCoordinates",
+    "PhysicsDivergenceError",
+    "TrajectoryError",
+    "load_model",
+    "model_names",
+]
+
+__version__ = "0.1.0"

@@ -1,0 +1,7 @@
+"""``python -m gaitsim``: same as the ``gaitsim`` console script."""
+
+import sys
+
+from gaitsim.cli import main
+
+sys.exit(main())

@@ -1,0 +1,50 @@
+"""Shared fixtures. MUJOCO_GL must be set before mujoco or dm_control is imported."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+from gaitsim import models  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+
+# every registered model variant the tests sweep, with a readable id
+VARIANTS = [
+    ("aoustin7", {"params_set": "winter"}),
+    ("aoustin7", {"params_set": "printed"}),
+    ("aoustin7", {"params_set": "decimal"}),
+    ("kaddar9", {"arms": "active"}),
+    ("kaddar9", {"arms": "bound"}),
+    ("kaddar9", {"arms": "passive"}),
+    ("kaddar9", {"arms": "active", "k": 4.8}),
+    ("kaddar9", {"arms": "passive", "k": 4.8}),
+    ("roussel4", {}),
+]
+
+
+def variant_id(case) -> str:
+    name, variant = case
+    return name + "".join(f"-{k}={v}" for k, v in variant.items())
+
+
+def pytest_addoption(parser):
+    parser.addoption("--runslow", action="store_true", default=False, help="run slow sweeps")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--runslow"):
+        return
+    skip_slow = pytest.mark.skip(reason="slow sweep: run with --runslow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip_slow)
+
+
+@pytest.fixture(params=VARIANTS, ids=[variant_id(c) for c in VARIANTS])
+def biped(request) -> models.Biped:
+    name, variant = request.param
+    return models.load_model(name, **variant)
