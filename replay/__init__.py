@@ -1,9 +1,13 @@
 """replay: online physics replay of a gait in MuJoCo (the online layer above `gaitsim`).
 
-It will track a `gaitsim` trajectory under computed torque with impulsive velocity resets,
-check every contact condition on the measured run, and log it to Rerun and video. It imports
-`gaitsim`; `gaitsim` never imports it. The package is installed from the foundation on so that
-the layering is fixed before the physics replay issue fills it.
+`replay.replay(trajectory, steps=10)` tracks a `gaitsim.trajectory.GaitTrajectory` under
+contact-consistent computed torque with impulsive velocity resets at the actual touchdowns and
+judges the reference and the measured run with `gaitsim.checks`. It imports `gaitsim`; `gaitsim`
+never imports it.
 """
 
-__all__: list[str] = []
+from replay.controller import ComputedTorque, Gains, default_gains
+from replay.reset import ResetRecord
+from replay.sim import ReplayOptions, ReplayResult, replay
+
+__all__ = ["ComputedTorque", "Gains", "ReplayOptions", "ReplayResult", "ResetRecord", "default_gains", "replay"]

@@ -1,0 +1,1 @@
+"""Gait generators: each returns a solution object and a `gaitsim.trajectory.GaitTrajectory`."""

@@ -1,0 +1,477 @@
+"""Ballistic single support of the point-foot biped (Aoustin & Formal'skii 2008, sec. III-A).
+
+With zero torque and the stance tip fixed, find the initial velocity that carries the biped from
+the boundary configuration X(0) (legs straight, tips a half step L apart, trunk vertical,
+arms at q6 = a, q7 = -a) to the mirrored configuration X(T) in time T. The boundary value
+problem is solved in the 7 angles of the biped (the hip position follows from the fixed tip):
+a collocation solve (`scipy.integrate.solve_bvp`) finds the basin from a shaped initial guess,
+then Newton shooting on MuJoCo's constrained dynamics, integrated with DOP853 at rtol 1e-12,
+drives the endpoint residual below 1e-8.
+
+The problem is symmetric under reflection x -> -x combined with time reversal, so solutions come
+in three kinds (branches):
+
+* ``"knee-forward"``: non-symmetric, the swing knee flexes with the knee ahead of the foot, as
+  in human walking and in the paper (its Figs. 6-8). The default.
+* ``"knee-backward"``: the reflected, time-reversed image of the first (a bird-like knee).
+* ``"symmetric"``: symmetric about T/2; it passes through the all-vertical configuration at
+  T/2, where the straight swing leg grazes the floor, so it is never admissible.
+
+Coordinates: MuJoCo ``qpos``/``qvel`` of the `Biped`; the reduced coordinates are
+``qpos[2:]`` (``rooty`` and the six joints), the stance tip is at the world origin.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import mujoco
+import numpy as np
+import scipy.integrate
+
+from gaitsim.errors import GaitsimError, ModelError
+from gaitsim.models import Biped
+
+__all__ = [
+    "BRANCHES",
+    "BallisticSolution",
+    "StanceDynamics",
+    "boundary_configurations",
+    "classify_branch",
+    "solve_ballistic",
+]
+
+BRANCHES = ("knee-forward", "knee-backward", "symmetric")
+_RTOL = 1e-12  # DOP853 relative tolerance of the final integration
+_ATOL = 1e-12
+_RTOL_JAC = 1e-9  # tolerance of the finite-difference segment Jacobians
+_RTOL_COARSE = 1e-9  # Newton residuals until the defects fall below 1e-6
+_FD_STEP = 1e-6  # rad/s
+_SAMPLE_DT = 1e-3  # s, dense output sampling
+
+
+class BallisticError(GaitsimError):
+    """The boundary value problem did not converge."""
+
+
+def _check_model(biped: Biped) -> tuple[str, str]:
+    if biped.name != "aoustin7":
+        raise ModelError(f"the ballistic gait needs a point-foot biped with arms ('aoustin7'), got {biped.name!r}")
+    return "left_tip", "right_tip"
+
+
+def boundary_configurations(
+    biped: Biped, *, L: float, arm_amplitude: float, stance: str = "left"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Returns ``(qpos0, qposT)`` (nq,), the boundary configurations of a ballistic half step.
+
+    At t = 0 the stance leg is in front (its tip at the world origin), the swing leg behind, both
+    straight, the tips ``L`` apart; trunk vertical; stance-side arm at ``+a`` (swung back),
+    swing-side arm at ``-a`` (swung forward), the normal arm mode. At T the legs and arms have
+    swapped roles (the mirror image).
+
+    Args:
+        biped: ``aoustin7``.
+        L: half-step length (distance between the tips), m.
+        arm_amplitude: a, rad.
+        stance: physical stance leg.
+    """
+    _check_model(biped)
+    p = {row.symbol: row.value for row in biped.parameters}
+    leg = p["l1"] + p["l2"]
+    if not 0 < L < 2 * leg:
+        raise ModelError(f"L must be in (0, {2 * leg:.3f}) m for straight legs, got {L!r}")
+    alpha = float(np.arcsin(L / 2 / leg))
+    out = []
+    for sign in (-1.0, 1.0):  # -1: start (stance foot forward), +1: end
+        x = np.zeros(biped.nq)
+        names = biped.coordinates.names
+        x[names.index("x")] = sign * L / 2
+        x[names.index("y")] = leg * np.cos(alpha)
+        x[names.index("q1")] = x[names.index("q2")] = sign * alpha
+        x[names.index("q4")] = x[names.index("q5")] = -sign * alpha
+        x[names.index("q6")] = -sign * arm_amplitude
+        x[names.index("q7")] = sign * arm_amplitude
+        out.append(biped.from_paper(x, stance=stance))
+    return out[0], out[1]
+
+
+class StanceDynamics:
+    """Dynamics with one tip fixed, in the reduced coordinates ``qpos[2:]``, under constant torque.
+
+    Calls only the MuJoCo pipeline stages it needs (kinematics, COM, composite inertia,
+    velocities, RNE, passive forces); the hip translation does not enter the dynamics, so it is
+    placed afterwards to put the stance tip at the world origin. Owns one `mujoco.MjData`;
+    not thread-safe (build one per thread).
+    """
+
+    def __init__(self, biped: Biped, stance_site: str, *, ctrl: np.ndarray | None = None):
+        self.biped = biped
+        self.model = biped.model
+        self.data = mujoco.MjData(self.model)
+        self.site = self.model.site(stance_site).id
+        self.body = self.model.site_bodyid[self.site]
+        ctrl = np.zeros(biped.nu) if ctrl is None else np.asarray(ctrl, dtype=float)
+        self.generalized_ctrl = biped.actuation_matrix @ ctrl
+        self._jac = np.zeros((3, biped.nv))
+        self._jacdot = np.zeros((3, biped.nv))
+        self._mass = np.zeros((biped.nv, biped.nv))
+        self._bias = np.zeros(biped.nv)
+        self._stack = np.zeros((biped.nv, 3))
+        self._springs = bool(np.any(self.model.jnt_stiffness))
+        self.nfev = 0
+
+    def _position(self, th: np.ndarray) -> np.ndarray:
+        m, d = self.model, self.data
+        d.qpos[:2] = 0.0
+        d.qpos[2:] = th
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, self._jac, None, self.site)
+        return self._jac[::2]  # rows x and z (a view)
+
+    def full_state(self, th: np.ndarray, thd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Returns ``(qpos, qvel)`` with the stance tip at the world origin and at rest."""
+        jac = self._position(th)
+        tip = self.data.site_xpos[self.site]
+        return np.r_[-tip[0], -tip[2], th], np.r_[-jac[:, 2:] @ thd, thd]
+
+    def accel(self, th: np.ndarray, thd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Returns ``(qacc (nv,), ground force (F_x, F_z))`` at a reduced state."""
+        m, d = self.model, self.data
+        jac = self._position(th)
+        d.qvel[:2] = -jac[:, 2:] @ thd
+        d.qvel[2:] = thd
+        mujoco.mj_crb(m, d)
+        mujoco.mj_fullM(m, d, self._mass)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_rne(m, d, 0, self._bias)
+        rhs = self.generalized_ctrl - self._bias
+        if self._springs:
+            mujoco.mj_passive(m, d)
+            rhs = rhs + d.qfrc_passive
+        mujoco.mj_jacDot(m, d, self._jacdot, None, d.site_xpos[self.site], self.body)
+        jdq = self._jacdot[::2] @ d.qvel
+        self._stack[:, :2] = jac.T
+        self._stack[:, 2] = rhs
+        minv = np.linalg.solve(self._mass, self._stack)
+        lam = np.linalg.solve(jac @ minv[:, :2], -jdq - jac @ minv[:, 2])
+        self.nfev += 1
+        return minv[:, 2] + minv[:, :2] @ lam, lam
+
+    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        """First-order reduced dynamics, y = (th, thd) (14,)."""
+        n = y.size // 2
+        out = np.empty_like(y)
+        out[:n] = y[n:]
+        out[n:] = self.accel(y[:n], y[n:])[0][2:]
+        return out
+
+    def flow(self, y: np.ndarray, t0: float, t1: float, *, rtol: float = _RTOL, dense: bool = False):
+        """Integrates the reduced dynamics from ``y`` at ``t0`` to ``t1`` with DOP853."""
+        sol = scipy.integrate.solve_ivp(
+            self.rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=_ATOL, dense_output=dense
+        )
+        if not sol.success:
+            raise BallisticError(f"integration failed: {sol.message}")
+        return sol
+
+
+@dataclasses.dataclass(frozen=True)
+class BallisticSolution:
+    """A ballistic half step.
+
+    Attributes:
+        branch: ``"knee-forward"``, ``"knee-backward"`` or ``"symmetric"`` (see module doc).
+        L, T, arm_amplitude: the problem, m, s, rad.
+        stance: physical stance leg.
+        t: sample times, (N,), s, from 0 to T.
+        qpos, qvel, qacc: MuJoCo coordinates along the motion, (N, nq).
+        ground_force: stance-tip ground reaction (F_x, F_z), (N, 2), N.
+        swing_height: swing tip height, (N,), m.
+        com: centre of mass (x, z), (N, 2), m.
+        qvel0: X-dot^a, the initial velocity, (nv,).
+        qvelT: X-dot^b, the final velocity, (nv,).
+        residual: max endpoint error of the 7 angles, rad.
+        min_normal_force: min F_z over the motion, N (admissible: > 0).
+        min_clearance: min swing-tip height over 0 < t < T (admissible: > 0), m.
+        com_excursion: max - min of the COM height over the step, m.
+        energy_drift: max |E(t) - E(0)| along the samples, J.
+        admissible: both admissibility conditions of sec. III-A hold.
+        report: solver report (iterations, residual history, evaluations, wall time).
+    """
+
+    branch: str
+    L: float
+    T: float
+    arm_amplitude: float
+    stance: str
+    t: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    qacc: np.ndarray
+    ground_force: np.ndarray
+    swing_height: np.ndarray
+    com: np.ndarray
+    qvel0: np.ndarray
+    qvelT: np.ndarray
+    residual: float
+    min_normal_force: float
+    min_clearance: float
+    com_excursion: float
+    energy_drift: float
+    admissible: bool
+    report: dict
+
+
+def classify_branch(biped: Biped, qpos_mid: np.ndarray, qvel0: np.ndarray, qvelT: np.ndarray, *, stance: str) -> str:
+    """Returns the branch of a solution from its mid-step pose and boundary velocities."""
+    if np.max(np.abs(qvelT[2:] - qvel0[2:])) < 1e-6 * max(1.0, np.max(np.abs(qvel0))):
+        return "symmetric"
+    swing = "right" if stance == "left" else "left"
+    knee = qpos_mid[biped.joint_index(f"{swing}_knee")]
+    return "knee-forward" if knee > 0 else "knee-backward"
+
+
+def _guess(branch: str, th0: np.ndarray, th_t: np.ndarray, tm: np.ndarray, idx: dict[str, int]) -> np.ndarray:
+    """Initial node states (14, K+1): linear motion plus a swing-knee flexion bump per branch."""
+    s = tm / tm[-1]
+    y = np.zeros((2 * th0.size, tm.size))
+    y[: th0.size] = th0[:, None] + (th_t - th0)[:, None] * s[None]
+    dy = np.tile(((th_t - th0) / tm[-1])[:, None], (1, tm.size))
+    sign = {"knee-forward": 1.0, "knee-backward": -1.0, "symmetric": 0.0}[branch]
+    for key, amp in (("hip", -0.5), ("knee", 1.2)):  # thigh ahead, shin trailing: knee forward
+        y[idx[key]] += sign * amp * np.sin(np.pi * s)
+        dy[idx[key]] += sign * amp * np.pi / tm[-1] * np.cos(np.pi * s)
+    y[th0.size :] = dy
+    return y
+
+
+def _chain_sensitivity(jac: np.ndarray, n: int, segments: int) -> np.ndarray:
+    """d(final angles)/d(initial velocities), (n, n), from the multiple-shooting Jacobian blocks."""
+    sens = jac[: 2 * n, :n] if segments > 1 else jac[:n, :n]
+    for k in range(1, segments):
+        row = 2 * n * k
+        col = n + 2 * n * (k - 1)
+        nrow = 2 * n if k < segments - 1 else n
+        sens = jac[row : row + nrow, col : col + 2 * n] @ sens
+    return sens
+
+
+def solve_ballistic(
+    biped: Biped,
+    *,
+    L: float,
+    T: float,
+    arm_amplitude: float,
+    branch: str = "knee-forward",
+    stance: str = "left",
+    tol: float = 1e-8,
+    warm_start: BallisticSolution | None = None,
+    segments: int = 8,
+    max_iter: int = 30,
+) -> BallisticSolution:
+    """Solves the ballistic boundary value problem of one half step by multiple shooting.
+
+    The unknowns are the initial angular velocities and the reduced states at ``segments - 1``
+    interior nodes; Newton's method (finite-difference Jacobian of each segment's flow at rtol
+    1e-10, then Broyden updates; damped by halving) drives the continuity defects and the final
+    configuration error to ~1e-12. The reported ``residual`` is the endpoint error of one single
+    integration from the initial state over [0, T] at rtol 1e-12, the honest figure: the flow
+    amplifies initial errors by up to ~1e4 (the largest singular value of the shooting map).
+
+    Args:
+        biped: ``aoustin7`` (any parameter set).
+        L: half-step length, m.
+        T: duration of the single support, s.
+        arm_amplitude: a, rad (q6(0) = a, q7(0) = -a).
+        branch: which solution to find (`BRANCHES`).
+        stance: physical stance leg.
+        tol: required endpoint residual on the 7 angles, rad.
+        warm_start: a neighbouring solution (continuation) whose node states seed the Newton
+            iteration instead of the shaped guess.
+        segments: number of shooting segments.
+        max_iter: Newton iterations.
+
+    Raises:
+        ModelError: bad problem parameters.
+        BallisticError: no convergence, or convergence to another branch than requested.
+    """
+    stance_site, swing_site = _check_model(biped)
+    if stance == "right":
+        stance_site, swing_site = swing_site, stance_site
+    if branch not in BRANCHES:
+        raise ModelError(f"branch must be one of {list(BRANCHES)}, got {branch!r}")
+    if not (np.isfinite(T) and T > 0):
+        raise ModelError(f"T must be a finite duration > 0 s, got {T!r}")
+    t_start = time.perf_counter()
+    q0, q_t = boundary_configurations(biped, L=L, arm_amplitude=arm_amplitude, stance=stance)
+    dyn = StanceDynamics(biped, stance_site)
+    th0, th_t = q0[2:], q_t[2:]
+    n = th0.size
+    swing = "right" if stance == "left" else "left"
+    idx = {"hip": biped.joint_index(f"{swing}_hip") - 2, "knee": biped.joint_index(f"{swing}_knee") - 2}
+    nodes = np.linspace(0.0, T, segments + 1)
+    if warm_start is not None:
+        y_w = np.vstack([warm_start.qpos[:, 2:].T, warm_start.qvel[:, 2:].T])
+        s_w = warm_start.t / warm_start.t[-1]
+        guess = np.array([np.interp(nodes / T, s_w, row) for row in y_w])
+        guess[n:] *= warm_start.T / T  # same shape in normalised time
+        guess[:n, 0], guess[:n, -1] = th0, th_t
+    else:
+        guess = _guess(branch, th0, th_t, nodes, idx)
+    x = np.r_[guess[n:, 0], guess[:, 1:segments].T.ravel()]
+
+    def states(x: np.ndarray) -> list[np.ndarray]:
+        return [np.r_[th0, x[:n]]] + [x[n + 2 * n * i : n + 2 * n * (i + 1)] for i in range(segments - 1)]
+
+    def residual(x: np.ndarray, rtol: float) -> tuple[np.ndarray, list[np.ndarray]]:
+        ys = states(x)
+        out, ends = [], []
+        for k in range(segments):
+            end = dyn.flow(ys[k], nodes[k], nodes[k + 1], rtol=rtol).y[:, -1]
+            ends.append(end)
+            out.append(end - ys[k + 1] if k < segments - 1 else end[:n] - th_t)
+        return np.concatenate(out), ends
+
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        ys = states(x)
+        jac = np.zeros((x.size, x.size))
+        row = 0
+        for k in range(segments):
+            nrow = 2 * n if k < segments - 1 else n
+            base = dyn.flow(ys[k], nodes[k], nodes[k + 1], rtol=_RTOL_JAC).y[:nrow, -1]
+            first = n if k == 0 else 0  # the first segment varies only the velocities
+            col0 = 0 if k == 0 else n + 2 * n * (k - 1)
+            for c in range(2 * n - first):
+                dy = np.zeros(2 * n)
+                dy[first + c] = _FD_STEP
+                moved = dyn.flow(ys[k] + dy, nodes[k], nodes[k + 1], rtol=_RTOL_JAC).y[:nrow, -1]
+                jac[row : row + nrow, col0 + c] = (moved - base) / _FD_STEP
+            if k < segments - 1:
+                jac[row : row + nrow, n + 2 * n * k : n + 2 * n * (k + 1)] -= np.eye(2 * n)
+            row += nrow
+        return jac
+
+    history: list[float] = []
+    rtol = _RTOL_COARSE  # coarse integration while far from the solution, then tight
+    r, _ = residual(x, rtol)
+    jac = None
+    for _ in range(max_iter):
+        history.append(float(np.max(np.abs(r))))
+        if rtol > _RTOL and history[-1] < 1e-6:
+            rtol = _RTOL
+            r, _ = residual(x, rtol)
+            history[-1] = float(np.max(np.abs(r)))
+        if history[-1] <= 1e-11:
+            break
+        if jac is None:
+            jac = jacobian(x)
+        step = np.linalg.solve(jac, -r)
+        lam = 1.0
+        while True:
+            r_new, _ = residual(x + lam * step, rtol)
+            if np.max(np.abs(r_new)) < history[-1] or lam < 1e-4:
+                break
+            lam /= 2.0
+        if np.max(np.abs(r_new)) >= history[-1]:
+            jac = None  # stale Broyden Jacobian: recompute next iteration
+            if lam < 1e-4 and len(history) > 2 and history[-1] == history[-2]:
+                break
+            continue
+        dx = lam * step
+        # Broyden rank-one update keeps the Jacobian consistent with the step just taken
+        jac = jac + np.outer(r_new - r - jac @ dx, dx) / (dx @ dx)
+        x, r = x + dx, r_new
+    defect = float(np.max(np.abs(r)))
+    # single-shooting polish of the initial velocity with the chained segment sensitivities
+    w = x[:n].copy()
+    sens = _chain_sensitivity(jacobian(x), n, segments) if jac is not None else None
+    endpoint = float(np.max(np.abs(dyn.flow(np.r_[th0, w], 0.0, T).y[:n, -1] - th_t)))
+    polish = [endpoint]
+    for _ in range(3 if sens is not None else 0):
+        if endpoint <= 0.01 * tol:
+            break
+        err = dyn.flow(np.r_[th0, w], 0.0, T).y[:n, -1] - th_t
+        trial = w - np.linalg.solve(sens, err)
+        e_trial = float(np.max(np.abs(dyn.flow(np.r_[th0, trial], 0.0, T).y[:n, -1] - th_t)))
+        if e_trial >= endpoint:
+            break
+        w, endpoint = trial, e_trial
+        polish.append(endpoint)
+    x[:n] = w
+    report: dict = {
+        "branch_requested": branch,
+        "method": f"multiple shooting, {segments} segments, DOP853 rtol {_RTOL:g}",
+        "iterations": len(history),
+        "defect_history": history,
+        "max_defect": defect,
+        "endpoint_residual": endpoint,
+        "polish_history": polish,
+        "warm_start": warm_start is not None,
+    }
+    if endpoint > tol:
+        raise BallisticError(
+            f"endpoint residual {endpoint:.2e} rad > tol {tol:.0e} for L={L}, T={T}, a={arm_amplitude}"
+            f" (defects {[f'{h:.1e}' for h in history]})"
+        )
+    # dense samples: the multiple-shooting segments (continuous to the defect level)
+    ys = states(x)
+    count = int(round(T / _SAMPLE_DT))
+    t = np.linspace(0.0, T, count + 1)
+    y = np.empty((2 * n, t.size))
+    for k in range(segments):
+        seg = dyn.flow(ys[k], nodes[k], nodes[k + 1], rtol=_RTOL, dense=True)
+        mask = (t >= nodes[k]) & (t <= nodes[k + 1])
+        y[:, mask] = seg.sol(t[mask])
+    qpos = np.empty((t.size, biped.nq))
+    qvel = np.empty((t.size, biped.nv))
+    qacc = np.empty((t.size, biped.nv))
+    force = np.empty((t.size, 2))
+    height = np.empty(t.size)
+    energy = np.empty(t.size)
+    com = np.empty((t.size, 2))
+    m, d = biped.model, dyn.data
+    root = m.body("trunk").id
+    swing_id = m.site(swing_site).id
+    for i in range(t.size):
+        qacc[i], force[i] = dyn.accel(y[:n, i], y[n:, i])
+        qpos[i], qvel[i] = dyn.full_state(y[:n, i], y[n:, i])
+        height[i] = d.site_xpos[swing_id][2] - d.site_xpos[dyn.site][2]
+        d.qpos[:], d.qvel[:] = qpos[i], qvel[i]
+        mujoco.mj_forward(m, d)
+        mujoco.mj_energyPos(m, d)
+        mujoco.mj_energyVel(m, d)
+        energy[i] = d.energy[0] + d.energy[1]
+        com[i] = d.subtree_com[root][[0, 2]]
+    chosen = classify_branch(biped, qpos[count // 2], qvel[0], qvel[-1], stance=stance)
+    report.update(nfev=dyn.nfev, wall_time=time.perf_counter() - t_start, branch_found=chosen)
+    if chosen != branch:
+        raise BallisticError(f"converged to the {chosen!r} branch, not {branch!r}, for L={L}, T={T}, a={arm_amplitude}")
+    interior = height[1:-1]
+    min_clear = float(interior.min()) if interior.size else 0.0
+    min_fz = float(force[:, 1].min())
+    return BallisticSolution(
+        branch=chosen,
+        L=float(L),
+        T=float(T),
+        arm_amplitude=float(arm_amplitude),
+        stance=stance,
+        t=t,
+        qpos=qpos,
+        qvel=qvel,
+        qacc=qacc,
+        ground_force=force,
+        swing_height=height,
+        com=com,
+        qvel0=qvel[0].copy(),
+        qvelT=qvel[-1].copy(),
+        residual=endpoint,
+        min_normal_force=min_fz,
+        min_clearance=min_clear,
+        com_excursion=float(com[:, 1].max() - com[:, 1].min()),
+        energy_drift=float(np.max(np.abs(energy - energy[0]))),
+        admissible=bool(min_fz > 0 and min_clear > 0),
+        report=report,
+    )

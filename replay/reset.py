@@ -1,0 +1,165 @@
+"""Impulsive velocity resets at the actual touchdown (``ideal`` Dirac impulses or a finite ``pulse``)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from gaitsim import dynamics
+from gaitsim.errors import GaitsimError
+from gaitsim.gaits import impulsive
+from gaitsim.models import Biped
+
+__all__ = ["ResetRecord", "apply_reset", "target_velocity"]
+
+_SUBSTEPS = 20  # MuJoCo steps per torque pulse
+
+
+@dataclasses.dataclass(frozen=True)
+class ResetRecord:
+    """One impulsive reset as it happened in the replay.
+
+    Attributes:
+        step: the step that ended.
+        time: simulation time of the actual touchdown, s.
+        reference_time: the reference event time, s (from the step's start).
+        mode: ``"ideal"`` or ``"pulse"``.
+        qvel_before: measured velocity at touchdown, (nv,).
+        qvel_target: reference post-impulse velocity made consistent with the actual landing
+            contact (least change in the kinetic-energy metric), (nv,).
+        qvel_after: velocity after the reset, (nv,) (equal to the target for ``ideal``).
+        I_minus, I_plus: joint impulses used, (nu,), N*m*s.
+        I_minus_ref, I_plus_ref: the reference impulses, (nu,).
+        ground_impulses: impulsive ground reactions used, by name, (2,) N*s.
+        W: work of the impulses used, J.
+        velocity_error: max |qvel_after - qvel_target| over the actuated joints, rad/s.
+        peak_torque: largest |torque| applied during a pulse, N*m (0 for ``ideal``).
+        feasible: an impulsive control satisfying the unilateral and take-off constraints exists.
+        detail: why not, when infeasible.
+    """
+
+    step: int
+    time: float
+    reference_time: float
+    mode: str
+    qvel_before: np.ndarray
+    qvel_target: np.ndarray
+    qvel_after: np.ndarray
+    I_minus: np.ndarray
+    I_plus: np.ndarray
+    I_minus_ref: np.ndarray
+    I_plus_ref: np.ndarray
+    ground_impulses: dict
+    W: float
+    velocity_error: float
+    peak_torque: float
+    feasible: bool
+    detail: str = ""
+
+    def to_json(self) -> dict:
+        """Returns the record as JSON data."""
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                v = v.tolist()
+            elif isinstance(v, dict):
+                v = {k: np.asarray(x).tolist() for k, x in v.items()}
+            out[f.name] = v
+        return out
+
+
+def target_velocity(biped: Biped, data: mujoco.MjData, qvel_ref: np.ndarray, landing: str) -> np.ndarray:
+    """Projects the reference post-impulse velocity onto ``J_landing qvel = 0`` at the actual
+    configuration, with the least change in the metric of the mass matrix."""
+    m = dynamics.mass_matrix(biped, data)
+    jac = dynamics.contact_jacobian(biped, data, (landing,))
+    minv_jt = np.linalg.solve(m, jac.T)
+    correction = minv_jt @ np.linalg.solve(jac @ minv_jt, jac @ qvel_ref)
+    return qvel_ref - correction
+
+
+def apply_reset(
+    biped: Biped,
+    data: mujoco.MjData,
+    *,
+    step: int,
+    reference_time: float,
+    event_data: dict,
+    hind: str,
+    landing: str,
+    mode: str,
+    pulse_width: float,
+    mu: float | None,
+    starts: int = 4,
+) -> ResetRecord:
+    """Performs the reset on ``data`` (in place) and returns what happened.
+
+    ``ideal``: the impulses of least work (eqs 4-10) that take the measured velocity to the
+    target are computed at the actual configuration and the target is written into ``qvel``.
+    ``pulse``: the same impulses are applied as torques I^-/width then I^+/width over two
+    pulses of ``width`` each (MuJoCo's contacts supply the ground impulses, at a timestep of
+    width/20 and a contact time constant of two such steps, so the soft contact can deliver its
+    impulse within the pulse), and the velocity error against the ideal target is reported.
+    """
+    m = biped.model
+    qvel_before = np.array(data.qvel)
+    qvel_ref = np.asarray(event_data["qvel_a"], float)
+    target = target_velocity(biped, data, qvel_ref, landing)
+    feasible, detail = True, ""
+    try:
+        ds = impulsive.solve_double_support(biped, np.array(data.qpos), qvel_before, target, hind=hind,
+                                            landing=landing, mu=mu, starts=starts)
+        i_minus, i_plus, w = ds.I_minus, ds.I_plus, ds.W
+        ground = {"R1_minus": ds.impulse_R1_minus, "R2": ds.impulse_R2, "R2_plus": ds.impulse_R2_plus}
+    except GaitsimError as exc:
+        feasible, detail = False, str(exc)
+        # no admissible impulsive control: the least-norm impulses of eqs (4)-(7) for the record
+        ds = None
+        i_minus = i_plus = np.zeros(biped.nu)
+        w, ground = float("nan"), {}
+    peak = 0.0
+    if mode == "ideal" or ds is None:
+        data.qvel[:] = target
+        mujoco.mj_forward(m, data)
+    else:
+        dt = m.opt.timestep
+        geoms = [m.geom("floor").id, *(m.geom(s).id for s in biped.all_contact_sites)]
+        solref = np.array(m.geom_solref[geoms])
+        m.opt.timestep = pulse_width / _SUBSTEPS
+        # the soft contact must act within the pulse: time constant 2 substeps (MuJoCo's minimum)
+        m.geom_solref[geoms] = [2.0 * m.opt.timestep, 1.0]
+        try:
+            for impulse in (i_minus, i_plus):
+                torque = impulse / pulse_width
+                peak = max(peak, float(np.max(np.abs(torque))))
+                data.ctrl[:] = torque
+                for _ in range(_SUBSTEPS):
+                    mujoco.mj_step(m, data)
+        finally:
+            m.opt.timestep = dt
+            m.geom_solref[geoms] = solref
+            data.ctrl[:] = 0.0
+        mujoco.mj_forward(m, data)
+    dofs = biped.actuated_dofs
+    return ResetRecord(
+        step=step,
+        time=float(data.time),
+        reference_time=float(reference_time),
+        mode=mode,
+        qvel_before=qvel_before,
+        qvel_target=target,
+        qvel_after=np.array(data.qvel),
+        I_minus=np.asarray(i_minus),
+        I_plus=np.asarray(i_plus),
+        I_minus_ref=np.asarray(event_data.get("I_minus", np.zeros(biped.nu))),
+        I_plus_ref=np.asarray(event_data.get("I_plus", np.zeros(biped.nu))),
+        ground_impulses=ground,
+        W=float(w),
+        velocity_error=float(np.max(np.abs(np.array(data.qvel)[dofs] - target[dofs]))),
+        peak_torque=peak,
+        feasible=feasible,
+        detail=detail,
+    )

@@ -1,0 +1,440 @@
+"""The physics replay: track a reference gait in MuJoCo over N chained steps and judge it."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from gaitsim import checks, dynamics, models
+from gaitsim.errors import GaitsimError, PhysicsDivergenceError, TrajectoryError
+from gaitsim.trajectory import GaitTrajectory
+from replay import reference_checks
+from replay.controller import ComputedTorque, Gains, default_gains
+from replay.reset import ResetRecord, apply_reset
+
+__all__ = ["ReplayOptions", "ReplayResult", "replay"]
+
+_TOUCHDOWN_FRACTION = 0.5  # a touchdown counts only after this fraction of the step
+_LATE_FRACTION = 0.25  # a step whose touchdown is later than T (1 + this) has failed
+_SETTLE = 0.02  # s after a reset during which soft-contact transients are not judged
+_FALL_HEIGHT = 0.5  # m, hip height below which the biped has fallen
+_SLIP_TOL = 2e-3  # m, stance-tip drift allowed per step
+_GRAZE_TOL = 1e-3  # m, how far below z = 0 a swing point may dip (soft-contact sinkage of the stance point)
+_FORCE_TOL = 1e-3  # N, friction and unilateral slack for soft contacts
+_CTRL_ABSURD = 1e5  # N*m, torques beyond this mean the controller has diverged
+_RMS_TOL = np.radians(1.0)
+_MAX_TOL = np.radians(5.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayOptions:
+    """Options of a replay.
+
+    Attributes:
+        steps: chained steps to replay (>= 1).
+        reset: ``"ideal"`` (Dirac impulses written into qvel) or ``"pulse"``.
+        pulse_width: width of each torque pulse in ``pulse`` mode, s.
+        gains: computed-torque gains (`replay.controller.default_gains`).
+        friction: floor friction override (also used by the impulsive solve and the checks);
+            None keeps the model's.
+        strict: raise `PhysicsDivergenceError` on a MuJoCo warning instead of ending the run
+            as a failure.
+        clock: what indexes the reference: ``"time"`` (time since the step began),
+            ``"phase"`` (the stance angle, which must be monotone over the step: the actuated
+            joints become functions of the unactuated angle, Aoustin & Formal'skii's "driven
+            angles as functions of the undriven angle"), or ``"auto"``: phase in underactuated
+            point-foot single support, time otherwise.
+    """
+
+    steps: int = 10
+    reset: str = "ideal"
+    pulse_width: float = 0.002
+    gains: Gains = dataclasses.field(default_factory=default_gains)
+    friction: float | None = None
+    clock: str = "auto"
+    strict: bool = False
+
+    def __post_init__(self) -> None:
+        if self.clock not in ("auto", "time", "phase"):
+            raise TrajectoryError(f"clock must be 'auto', 'time' or 'phase', got {self.clock!r}")
+        if isinstance(self.steps, bool) or not isinstance(self.steps, int | np.integer) or self.steps < 1:
+            raise TrajectoryError(f"steps must be an integer >= 1, got {self.steps!r}")
+        if self.reset not in ("ideal", "pulse"):
+            raise TrajectoryError(f"reset must be 'ideal' or 'pulse', got {self.reset!r}")
+        if not (np.isfinite(self.pulse_width) and self.pulse_width > 0):
+            raise TrajectoryError(f"pulse_width must be a finite value > 0 s, got {self.pulse_width!r}")
+        if self.friction is not None and not (np.isfinite(self.friction) and self.friction >= 0):
+            raise TrajectoryError(f"friction must be a finite value >= 0, got {self.friction!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayResult:
+    """What the simulation did.
+
+    Attributes:
+        t: simulation times, (N,), s.
+        qpos, qvel: measured state, (N, nq).
+        qpos_ref: reference position at each sample, (N, nq).
+        ctrl: applied torques, (N, nu), N*m.
+        step: step index of each sample, (N,).
+        contact_forces: ground force on each foot from the contact sensors, (N, 2) (F_x, F_z).
+        contact_points: world (x, z) of each contact site, (N, 2).
+        com: centre of mass (x, z), (N, 2).
+        zmp: centre of pressure (x) of each foot's contacts from the sensors, (N,) (NaN off).
+        touchdowns: (step, time, reference time) of each detected touchdown.
+        resets: the impulsive resets.
+        checks: every check result (reference and simulation).
+        steps_completed: steps finished with a touchdown.
+        fell: the run ended early: a fall, a missed touchdown or a diverging simulation.
+        failure: why it ended early ("" when it did not).
+        clipped_steps: controller calls whose torques were clipped to ctrlrange.
+        wall_time: s.
+        options: the options used.
+    """
+
+    t: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    qpos_ref: np.ndarray
+    ctrl: np.ndarray
+    step: np.ndarray
+    contact_forces: dict
+    contact_points: dict
+    com: np.ndarray
+    zmp: dict
+    touchdowns: list
+    resets: list
+    checks: list
+    steps_completed: int
+    fell: bool
+    failure: str
+    clipped_steps: int
+    wall_time: float
+    options: ReplayOptions
+    model: str = ""
+    variant: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        """Every check holds and the run did not fall."""
+        return not self.fell and all(c.passed for c in self.checks)
+
+    def failed_checks(self) -> list[checks.CheckResult]:
+        """The checks that do not hold."""
+        return [c for c in self.checks if not c.passed]
+
+    def tracking_error(self) -> np.ndarray:
+        """Actuated-joint tracking error qpos_ref - qpos, (N, nu), rad."""
+        dofs = models.load_model(self.model, **self.variant).actuated_dofs
+        return self.qpos_ref[:, dofs] - self.qpos[:, dofs]
+
+    def report(self) -> dict[str, Any]:
+        """Returns the machine-readable report (JSON data, deterministic for identical inputs)."""
+        err = self.tracking_error()
+        return _jsonable({
+            "passed": self.passed,
+            "model": self.model,
+            "variant": dict(self.variant),
+            "options": {
+                "steps": self.options.steps,
+                "reset": self.options.reset,
+                "pulse_width": self.options.pulse_width,
+                "gains": dataclasses.asdict(self.options.gains),
+                "friction": self.options.friction,
+                "clock": self.options.clock,
+            },
+            "steps_completed": self.steps_completed,
+            "fell": self.fell,
+            "failure": self.failure,
+            "checks": [c.to_json() for c in self.checks],
+            "failed": [f"{c.source}:{c.name}" + (f" (step {c.step})" if c.step is not None else "")
+                       for c in self.failed_checks()],
+            "tracking": {
+                "rms_rad": float(np.sqrt(np.mean(err**2))) if err.size else 0.0,
+                "max_rad": float(np.max(np.abs(err))) if err.size else 0.0,
+            },
+            "touchdowns": [{"step": s, "time": t, "reference_time": r, "early_s": r - t} for s, t, r in self.touchdowns],
+            "resets": [r.to_json() for r in self.resets],
+            "clipped_steps": self.clipped_steps,
+            "sim_time": float(self.t[-1]) if self.t.size else 0.0,
+            "samples": int(self.t.size),
+        })
+
+
+def _jsonable(value: Any) -> Any:
+    """Plain JSON data: numpy scalars and arrays converted, non-finite floats as strings."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, np.bool_ | bool):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        v = float(value)
+        return v if np.isfinite(v) else str(v)
+    return value
+
+
+def _interp(ref: GaitTrajectory, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t = ref.t - ref.t[0]
+    tau = min(max(tau, 0.0), t[-1])
+    i = int(np.clip(np.searchsorted(t, tau) - 1, 0, t.size - 2))
+    w = (tau - t[i]) / (t[i + 1] - t[i])
+    lerp = lambda a: (1 - w) * a[i] + w * a[i + 1]  # noqa: E731
+    return lerp(ref.qpos), lerp(ref.qvel), lerp(ref.qacc)
+
+
+def _phase_variable(biped: models.Biped, ref: GaitTrajectory, clock: str) -> tuple[np.ndarray | None, np.ndarray]:
+    """Returns ``(row, s_ref)``: the stance angle s = row . qpos and its reference samples, or
+    ``(None, [])`` for the time clock."""
+    if clock == "time" or len(ref.phases) != 1:
+        return None, np.zeros(0)
+    contacts = ref.phases[0].contacts
+    if clock == "auto" and not (len(contacts) == 1 and biped.unactuated_dofs.size > 2):
+        return None, np.zeros(0)
+    m = biped.model
+    body = m.body(m.site_bodyid[m.site(contacts[0]).id]).name
+    row = np.zeros(biped.nq)
+    row[list(biped.coordinates.abs_angle[body])] = 1.0
+    s_ref = ref.qpos @ row
+    if not np.all(np.diff(s_ref) > 0):
+        if clock == "phase":
+            raise TrajectoryError(f"clock='phase' needs a stance angle increasing over the step, {body} is not")
+        return None, np.zeros(0)
+    return row, s_ref
+
+
+def _warnings(data: mujoco.MjData) -> list[str]:
+    n = int(mujoco.mjtWarning.mjNWARNING)
+    return [mujoco.mjtWarning(i).name for i in range(n) if data.warning[i].number > 0]
+
+
+def _set_friction(biped: models.Biped, mu: float) -> None:
+    m = biped.model
+    for g in [m.geom("floor").id, *(m.geom(s).id for s in biped.all_contact_sites)]:
+        m.geom_friction[g, 0] = mu
+
+
+def replay(trajectory: GaitTrajectory, *, options: ReplayOptions | None = None, **kwargs: Any) -> ReplayResult:
+    """Replays a reference gait in MuJoCo under computed torque over chained steps.
+
+    Args:
+        trajectory: the reference (with a ``cyclic`` relabelling to chain more than one step).
+        options: `ReplayOptions`; keyword arguments override its fields (``steps=10``, ...).
+
+    Returns:
+        The `ReplayResult`, with every reference and simulation check.
+
+    Raises:
+        TrajectoryError: bad options, or a trajectory that cannot be chained.
+        PhysicsDivergenceError: MuJoCo reported a warning (diverging simulation).
+    """
+    options = dataclasses.replace(options or ReplayOptions(), **kwargs)
+    if options.steps > 1 and trajectory.cyclic is None:
+        raise TrajectoryError("steps > 1 needs a trajectory with a cyclic relabelling, got cyclic=None")
+    wall0 = time.perf_counter()
+    biped = models.load_model(trajectory.model, **trajectory.variant)
+    if options.friction is not None:
+        _set_friction(biped, options.friction)
+    mu = dynamics.floor_friction(biped)
+    m = biped.model
+    data = mujoco.MjData(m)
+    data.qpos[:] = trajectory.qpos[0]
+    data.qvel[:] = trajectory.qvel[0]
+    mujoco.mj_forward(m, data)
+    ctl = ComputedTorque(biped, options.gains, mu=mu)
+    sites = biped.all_contact_sites
+    sensor_adr = {side: m.sensor_adr[m.sensor(f"{side}_foot_contact").id] for side in ("left", "right")}
+    site_ids = {s: m.site(s).id for s in sites}
+    dt = m.opt.timestep
+    rec: dict[str, list] = {k: [] for k in ("t", "qpos", "qvel", "qref", "ctrl", "step", "com")}
+    forces = {side: [] for side in ("left", "right")}
+    zmp = {side: [] for side in ("left", "right")}
+    points = {s: [] for s in sites}
+    touchdowns: list[tuple[int, float, float]] = []
+    resets: list[ResetRecord] = []
+    results: list[checks.CheckResult] = list(reference_checks.check_reference(trajectory, biped, mu=mu))
+    step_bounds: list[tuple[int, int, int]] = []  # (step, first sample, last sample)
+    fell = False
+    failure = ""
+    completed = 0
+    step_start = 0.0
+    for k in range(options.steps):
+        ref = trajectory.step(k, biped) if k else trajectory
+        duration = ref.duration
+        phase = ref.phases[0] if len(ref.phases) == 1 else None
+        resets_ev = [e for e in ref.events if e.kind == "impulsive_reset"]
+        event = resets_ev[0] if resets_ev else None
+        landing = event.contacts[0] if event is not None else None
+        first = len(rec["t"])
+        touched = False
+        row, s_ref = _phase_variable(biped, ref, options.clock)
+        while True:
+            mujoco.mj_step1(m, data)  # position and velocity stages at the current state
+            tau = data.time - step_start
+            if data.site("hip").xpos[2] < _FALL_HEIGHT:
+                failure = f"fell: hip below {_FALL_HEIGHT} m at t = {data.time:.4f} s"
+                fell = True
+                break
+            if landing is not None and tau > _TOUCHDOWN_FRACTION * duration:
+                # touchdown: the landing point reaches the level of the (soft-contact sunk) stance point
+                level = min(data.site_xpos[site_ids[c]][2] for c in (phase or ref.phases[-1]).contacts)
+                if data.site_xpos[site_ids[landing]][2] <= min(level, 0.0):
+                    touched = True
+                    break
+            if tau > duration * (1 + _LATE_FRACTION):
+                if landing is not None:  # a missed touchdown ends the run
+                    fell = True
+                    failure = f"missed touchdown: no contact of {landing} by {duration * (1 + _LATE_FRACTION):.3f} s"
+                break
+            if row is not None:  # the reference at the current stance angle
+                tau_ref = float(np.interp(row @ data.qpos, s_ref, ref.t - ref.t[0]))
+            else:
+                tau_ref = tau
+            qr, vr, ar = _interp(ref, tau_ref)
+            ph = phase or ref.phase_at(ref.t[0] + min(tau_ref, duration))
+            ctrl, _ = ctl(data, qr, vr, ar, ph.contacts, phase_row=row)
+            if not np.all(np.isfinite(ctrl)) or np.max(np.abs(ctrl)) > _CTRL_ABSURD:
+                failure = f"controller torques diverged at t = {data.time:.4f} s (max |ctrl| {np.max(np.abs(ctrl)):.3g} N*m)"
+                fell = True
+                break
+            rec["t"].append(data.time)
+            rec["qpos"].append(np.array(data.qpos))
+            rec["qvel"].append(np.array(data.qvel))
+            rec["qref"].append(qr)
+            rec["ctrl"].append(ctrl)
+            rec["step"].append(k)
+            rec["com"].append(np.array(data.subtree_com[1][[0, 2]]))
+            for s, sid in site_ids.items():
+                points[s].append(np.array(data.site_xpos[sid][[0, 2]]))
+            data.ctrl[:] = ctrl
+            mujoco.mj_step2(m, data)  # constraint forces and sensors of the recorded state; integrate
+            for side, adr in sensor_adr.items():
+                found = data.sensordata[adr] > 0
+                f = -data.sensordata[adr + 1 : adr + 4]  # ground reaction on the foot
+                forces[side].append([f[0], f[2]])
+                zmp[side].append(data.sensordata[adr + 7] if found else np.nan)
+            warn = _warnings(data)
+            if warn or not np.all(np.isfinite(data.qvel)):
+                failure = f"MuJoCo diverged at t = {data.time:.4f} s: {warn or ['non-finite qvel']}"
+                if options.strict:
+                    raise PhysicsDivergenceError(failure)
+                fell = True
+                break
+        last = len(rec["t"])
+        step_bounds.append((k, first, last))
+        if fell or not touched:
+            if landing is None:
+                completed += 1
+            break
+        touchdowns.append((k, float(data.time - step_start), float(event.t - ref.t[0])))
+        hind = [s for s in event.contacts if s != landing][0]
+        mujoco.mj_forward(m, data)
+        try:
+            record = apply_reset(biped, data, step=k, reference_time=float(event.t - ref.t[0]), event_data=dict(event.data),
+                                 hind=hind, landing=landing, mode=options.reset, pulse_width=options.pulse_width, mu=mu)
+        except GaitsimError as exc:  # pragma: no cover - reported as a failed check below
+            raise PhysicsDivergenceError(f"impulsive reset failed at step {k}: {exc}") from exc
+        resets.append(record)
+        completed += 1
+        step_start = data.time
+    arr = {k: np.array(v) for k, v in rec.items()}
+    result_forces = {side: np.array(v).reshape(-1, 2) for side, v in forces.items()}
+    result = ReplayResult(
+        t=arr["t"], qpos=arr["qpos"], qvel=arr["qvel"], qpos_ref=arr["qref"], ctrl=arr["ctrl"],
+        step=arr["step"].astype(int), contact_forces=result_forces,
+        contact_points={s: np.array(v).reshape(-1, 2) for s, v in points.items()},
+        com=arr["com"].reshape(-1, 2), zmp={s: np.array(v) for s, v in zmp.items()},
+        touchdowns=touchdowns, resets=resets, checks=[], steps_completed=completed, fell=fell, failure=failure,
+        clipped_steps=ctl.clipped_steps, wall_time=0.0, options=options, model=biped.name,
+        variant=dict(biped.variant),
+    )
+    results += _simulation_checks(trajectory, biped, result, step_bounds, mu=mu, dt=dt)
+    return dataclasses.replace(result, checks=results, wall_time=time.perf_counter() - wall0)
+
+
+def _simulation_checks(trajectory, biped, res: ReplayResult, bounds, *, mu: float, dt: float) -> list[checks.CheckResult]:
+    out: list[checks.CheckResult] = []
+    src = "simulation"
+    dofs = biped.actuated_dofs
+    names = [biped.joint_names[d] for d in dofs]
+    for k, first, last in bounds:
+        if last <= first:
+            continue
+        ref = trajectory.step(k, biped) if k else trajectory
+        sl = slice(first, last)
+        t = res.t[sl]
+        settle = t >= t[0] + _SETTLE if k else np.ones(t.size, bool)
+        stance = ref.phases[0].contacts
+        stance_side = stance[0].split("_", 1)[0]
+        swing_side = "right" if stance_side == "left" else "left"
+        f = res.contact_forces[stance_side][sl]
+        out.append(checks.unilateral(t[settle], f[settle, 1], source=src, step=k, tol=_FORCE_TOL,
+                                     contact=f"{stance_side} foot"))
+        out.append(checks.friction_cone(t[settle], f[settle], mu=mu, source=src, step=k, tol=_FORCE_TOL,
+                                        contact=f"{stance_side} foot"))
+        for site in stance:
+            x = res.contact_points[site][sl, 0]
+            out.append(checks.no_slip(t[settle], x[settle], tol=_SLIP_TOL, step=k, contact=site))
+        swing_sites = biped.contact_sites[swing_side]
+        heights = np.min(np.stack([res.contact_points[s][sl, 1] for s in swing_sites]), axis=0)
+        interior = (t > t[0] + _SETTLE) & (np.arange(t.size) < t.size - 1)
+        out.append(checks.clearance(t[interior], heights[interior], source=src, step=k, tol=_GRAZE_TOL,
+                                    contact=f"{swing_side} foot"))
+        err = res.qpos_ref[sl][:, dofs] - res.qpos[sl][:, dofs]
+        out.append(checks.tracking(t, err, rms_tol=_RMS_TOL, max_tol=_MAX_TOL, step=k, names=names))
+        hip = res.qpos[sl][:, biped.joint_index("rootz")] + biped.model.body("trunk").pos[2]
+        out.append(checks.fall(t, hip, min_height=_FALL_HEIGHT, step=k))
+        m = biped.model
+        lo = np.where(m.jnt_limited, m.jnt_range[:, 0], -np.inf)[[m.joint(n).id for n in names]]
+        hi = np.where(m.jnt_limited, m.jnt_range[:, 1], np.inf)[[m.joint(n).id for n in names]]
+        out.append(checks.limits(t, res.qpos[sl][:, dofs], lo, hi, what="position", source=src, step=k, names=names))
+        clo = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 0], -np.inf)
+        chi = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 1], np.inf)
+        out.append(checks.limits(t, res.ctrl[sl], clo, chi, what="torque", source=src, step=k,
+                                 names=list(biped.actuator_names)))
+    if res.fell:
+        last = bounds[-1][0] if bounds else 0
+        out.append(checks.CheckResult("completed", src, last, False, float(res.steps_completed), -1.0, 0.0,
+                                      float(res.t[-1]) if res.t.size else 0.0, "steps", res.failure))
+    for r in res.resets:
+        imp = {name: np.asarray(v) for name, v in r.ground_impulses.items()}
+        if not r.feasible:
+            out.append(checks.CheckResult("impulsive_unilateral", src, r.step, False, float("nan"), float("-inf"), 0.0,
+                                          r.time, "N*s", r.detail.splitlines()[0][:200]))
+            continue
+        out.append(checks.impulsive_unilateral(r.time, imp, source=src, step=r.step, tol=1e-9))
+        out.append(checks.impulsive_friction(r.time, imp, mu=mu, source=src, step=r.step, tol=1e-9))
+        # take-off: the hind contact leaves upward and carries no force in the next step
+        d = dynamics.state(biped, res.qpos[0] * 0 + _qpos_at(res, r.time), r.qvel_after)
+        hind_side = [s for s in biped.all_contact_sites if s not in _landing_sites(trajectory, r.step, biped)]
+        vz = min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in hind_side) if hind_side else 0.0
+        nxt = res.step == r.step + 1
+        side = hind_side[0].split("_", 1)[0] if hind_side else "left"
+        window = nxt & (res.t >= r.time + _SETTLE)
+        if window.any():  # up to 80 % of the next step: its own touchdown is not a take-off failure
+            t_next = res.t[window]
+            window &= res.t <= t_next[0] + 0.8 * (t_next[-1] - t_next[0])
+        later = float(np.max(res.contact_forces[side][window, 1])) if window.any() else 0.0
+        out.append(checks.takeoff(r.time, vz, source=src, step=r.step, tol=1e-9, contact=",".join(hind_side),
+                                  later_force=later, force_tol=_FORCE_TOL))
+    return out
+
+
+def _qpos_at(res: ReplayResult, t: float) -> np.ndarray:
+    i = int(np.clip(np.searchsorted(res.t, t), 0, res.t.size - 1))
+    return res.qpos[i]
+
+
+def _landing_sites(trajectory: GaitTrajectory, k: int, biped) -> tuple[str, ...]:
+    ref = trajectory.step(k, biped) if k else trajectory
+    ev = [e for e in ref.events if e.kind == "impulsive_reset"]
+    return (ev[0].contacts[0],) if ev else ()
