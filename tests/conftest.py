@@ -48,3 +48,21 @@ def pytest_collection_modifyitems(config, items):
 def biped(request) -> models.Biped:
     name, variant = request.param
     return models.load_model(name, **variant)
+
+
+@pytest.fixture(scope="session")
+def ballistic_gait():
+    """The paper's case (aoustin7 winter, L = 0.45 m, T = 0.5 s, a = 36.8 deg) at the model's mu."""
+    import numpy as np
+
+    from gaitsim.gaits import aoustin
+
+    return aoustin.generate_ballistic(L=0.45, T=0.5, arm_amplitude=float(np.radians(36.8)), mu=1.0, starts=16)
+
+
+@pytest.fixture(scope="session")
+def replay_10(ballistic_gait):
+    """Ten chained steps of the ballistic gait under the ideal reset."""
+    import replay
+
+    return replay.replay(ballistic_gait.trajectory, steps=10)
