@@ -189,3 +189,39 @@ def test_bad_problem_parameters(biped):
         ballistic.solve_ballistic(biped, L=L, T=T, arm_amplitude=A, branch="sideways")
     with pytest.raises(ModelError, match="needs a point-foot biped"):
         ballistic.solve_ballistic(models.load_model("kaddar9"), L=L, T=T, arm_amplitude=A)
+
+
+def test_interior_optimum_and_shorter_T_gives_smaller_optimal_amplitude():
+    """Aoustin sec. V with the `winter` set (results/aoustin7_arm_swing.csv has the full curves)."""
+    from gaitsim.gaits import arm_swing
+
+    vertices = {}
+    for t_step in (0.45, 0.5):
+        rows = arm_swing.run_curve("winter", 0.45, t_step, [60.0, 72.0, 84.0], starts=8)
+        assert all(r["status"] == "ok" and r["admissible"] for r in rows)
+        w = [r["W"] for r in rows]
+        assert w[1] < w[0] and w[1] < w[2]  # interior minimum
+        a_opt, _, where = arm_swing.optimal_amplitude(rows)
+        assert where == "interior"
+        vertices[t_step] = a_opt
+    assert vertices[0.45] < vertices[0.5]
+
+
+def test_the_written_trajectory_validates_and_round_trips(ballistic_gait, tmp_path):
+    from gaitsim.trajectory import GaitTrajectory
+
+    traj = ballistic_gait.trajectory
+    path = traj.save(tmp_path / "gait.npz")
+    again = GaitTrajectory.load(path)
+    assert again == traj
+    assert again.provenance.costs["W"] == pytest.approx(ballistic_gait.double_support.W)
+    event = again.events[0]
+    assert event.kind == "impulsive_reset" and event.t == pytest.approx(T)
+    for key in ("qvel_b", "qvel_minus", "qvel_plus", "qvel_a", "I_minus", "I_plus"):
+        assert key in event.data
+    # the cyclic relabelling chains: step 1 starts where step 0 ends, legs swapped
+    biped = models.load_model("aoustin7")
+    step1 = again.step(1, biped)
+    assert np.allclose(step1.qpos[0], again.qpos[-1], atol=1e-8)
+    assert np.allclose(step1.qvel[0], event.data["qvel_a"], atol=1e-12)
+    assert step1.phases[0].contacts == ("right_tip",)
