@@ -3,13 +3,19 @@
 from gaitsim.coordinates import PaperCoordinates
 from gaitsim.errors import GaitsimError, ModelError, PhysicsDivergenceError, TrajectoryError
 from gaitsim.models import Biped, load_model, model_names
+from gaitsim.trajectory import Cyclic, Event, GaitTrajectory, Phase, Provenance
 
 __all__ = [
     "Biped",
+    "Cyclic",
+    "Event",
+    "GaitTrajectory",
     "GaitsimError",
     "ModelError",
     "PaperCoordinates",
+    "Phase",
     "PhysicsDivergenceError",
+    "Provenance",
     "TrajectoryError",
     "load_model",
     "model_names",

@@ -64,26 +64,68 @@ class CheckResult:
         return out
 
 
-def _result(name, source, step, margin_series, t, tol, unit, worst_series=None, detail="") -> CheckResult:
+def _result(
+    name, source, step, margin_series, t, tol, unit, worst_series=None, detail=""
+) -> CheckResult:
     """Builds a result from a margin time series (>= -tol passes)."""
     margin_series = np.asarray(margin_series, dtype=float)
     if margin_series.size == 0:
-        return CheckResult(name, source, step, True, float("nan"), float("inf"), tol, None, unit, detail or "no samples")
+        return CheckResult(
+            name,
+            source,
+            step,
+            True,
+            float("nan"),
+            float("inf"),
+            tol,
+            None,
+            unit,
+            detail or "no samples",
+        )
     i = int(np.nanargmin(margin_series))
-    worst = float(np.asarray(worst_series, dtype=float)[i]) if worst_series is not None else float(margin_series[i])
+    worst = (
+        float(np.asarray(worst_series, dtype=float)[i])
+        if worst_series is not None
+        else float(margin_series[i])
+    )
     margin = float(margin_series[i])
-    return CheckResult(name, source, step, bool(margin >= -tol), worst, margin, float(tol),
-                       float(np.asarray(t)[i]) if t is not None else None, unit, detail)
+    return CheckResult(
+        name,
+        source,
+        step,
+        bool(margin >= -tol),
+        worst,
+        margin,
+        float(tol),
+        float(np.asarray(t)[i]) if t is not None else None,
+        unit,
+        detail,
+    )
 
 
-def unilateral(t: np.ndarray, normal: np.ndarray, *, source: str, step: int | None = None, tol: float = 0.0,
-               contact: str = "") -> CheckResult:
+def unilateral(
+    t: np.ndarray,
+    normal: np.ndarray,
+    *,
+    source: str,
+    step: int | None = None,
+    tol: float = 0.0,
+    contact: str = "",
+) -> CheckResult:
     """Normal force >= 0 on a contact that should hold, (N,) samples, N."""
     return _result("unilateral", source, step, normal, t, tol, "N", detail=contact)
 
 
-def friction_cone(t: np.ndarray, forces: np.ndarray, *, mu: float, source: str, step: int | None = None,
-                  tol: float = 0.0, contact: str = "") -> CheckResult:
+def friction_cone(
+    t: np.ndarray,
+    forces: np.ndarray,
+    *,
+    mu: float,
+    source: str,
+    step: int | None = None,
+    tol: float = 0.0,
+    contact: str = "",
+) -> CheckResult:
     """mu F_n - |F_t| >= 0, forces (N, 2) rows (F_t, F_n), N. The detail states the friction
     coefficient the motion requires (max |F_t| / F_n over samples with F_n > 0)."""
     forces = np.asarray(forces, dtype=float).reshape(-1, 2)
@@ -91,12 +133,27 @@ def friction_cone(t: np.ndarray, forces: np.ndarray, *, mu: float, source: str, 
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(forces[:, 1] > 0, np.abs(forces[:, 0]) / forces[:, 1], np.inf)
     required = float(np.max(ratio)) if ratio.size else float("nan")
-    res = _result("friction_cone", source, step, margin, t, tol, "N", detail=f"{contact} requires mu >= {required:.4g}")
+    res = _result(
+        "friction_cone",
+        source,
+        step,
+        margin,
+        t,
+        tol,
+        "N",
+        detail=f"{contact} requires mu >= {required:.4g}",
+    )
     return dataclasses.replace(res, worst=required)
 
 
-def impulsive_unilateral(t: float, impulses: dict[str, np.ndarray], *, source: str, step: int | None = None,
-                         tol: float = 0.0) -> CheckResult:
+def impulsive_unilateral(
+    t: float,
+    impulses: dict[str, np.ndarray],
+    *,
+    source: str,
+    step: int | None = None,
+    tol: float = 0.0,
+) -> CheckResult:
     """Every impulsive normal reaction >= 0, impulses by name (2,) (I_t, I_n), N*s."""
     names = list(impulses)
     normals = np.array([impulses[n][1] for n in names])
@@ -105,8 +162,15 @@ def impulsive_unilateral(t: float, impulses: dict[str, np.ndarray], *, source: s
     return dataclasses.replace(res, detail=names[i] if names else "")
 
 
-def impulsive_friction(t: float, impulses: dict[str, np.ndarray], *, mu: float, source: str,
-                       step: int | None = None, tol: float = 0.0) -> CheckResult:
+def impulsive_friction(
+    t: float,
+    impulses: dict[str, np.ndarray],
+    *,
+    mu: float,
+    source: str,
+    step: int | None = None,
+    tol: float = 0.0,
+) -> CheckResult:
     """|I_t| <= mu I_n for every impulsive reaction; detail names the mu required."""
     names = list(impulses)
     arr = np.array([impulses[n] for n in names]).reshape(-1, 2)
@@ -115,60 +179,137 @@ def impulsive_friction(t: float, impulses: dict[str, np.ndarray], *, mu: float, 
         ratio = np.where(arr[:, 1] > 0, np.abs(arr[:, 0]) / arr[:, 1], np.inf)
     res = _result("impulsive_friction", source, step, margin, np.full(len(names), t), tol, "N*s")
     i = int(np.argmin(margin)) if names else 0
-    return dataclasses.replace(res, worst=float(ratio.max()) if names else float("nan"),
-                               detail=f"{names[i] if names else ''} requires mu >= {ratio.max() if names else 0:.4g}")
+    return dataclasses.replace(
+        res,
+        worst=float(ratio.max()) if names else float("nan"),
+        detail=f"{names[i] if names else ''} requires mu >= {ratio.max() if names else 0:.4g}",
+    )
 
 
-def zmp(t: np.ndarray, zmp_x: np.ndarray, ankle_x: np.ndarray, *, heel: float, toe: float, source: str,
-        step: int | None = None, tol: float = 0.0) -> CheckResult:
+def zmp(
+    t: np.ndarray,
+    zmp_x: np.ndarray,
+    ankle_x: np.ndarray,
+    *,
+    heel: float,
+    toe: float,
+    source: str,
+    step: int | None = None,
+    tol: float = 0.0,
+) -> CheckResult:
     """-heel <= ZMP_x - x_ankle <= toe in flat-foot support (Kaddar 14), m."""
     rel = np.asarray(zmp_x) - np.asarray(ankle_x)
     margin = np.minimum(rel + heel, toe - rel)
     return _result("zmp", source, step, margin, t, tol, "m", worst_series=rel)
 
 
-def takeoff(t: float, vz_after: float, *, source: str, step: int | None = None, tol: float = 0.0,
-            contact: str = "", later_force: float = 0.0, force_tol: float = 1e-6) -> CheckResult:
+def takeoff(
+    t: float,
+    vz_after: float,
+    *,
+    source: str,
+    step: int | None = None,
+    tol: float = 0.0,
+    contact: str = "",
+    later_force: float = 0.0,
+    force_tol: float = 1e-6,
+) -> CheckResult:
     """The leaving contact moves up after the impact (v_z >= 0, m/s) and carries no force later
     (``later_force``: max normal force on it during the following single support, N)."""
     res = _result("takeoff", source, step, [vz_after], [t], tol, "m/s", detail=contact)
     if later_force > force_tol:
-        res = dataclasses.replace(res, passed=False, detail=f"{contact} still loaded: {later_force:.3g} N after take-off")
+        res = dataclasses.replace(
+            res, passed=False, detail=f"{contact} still loaded: {later_force:.3g} N after take-off"
+        )
     return res
 
 
-def clearance(t: np.ndarray, height: np.ndarray, *, source: str, step: int | None = None, tol: float = 0.0,
-              contact: str = "") -> CheckResult:
+def clearance(
+    t: np.ndarray,
+    height: np.ndarray,
+    *,
+    source: str,
+    step: int | None = None,
+    tol: float = 0.0,
+    contact: str = "",
+) -> CheckResult:
     """Swing contact point height > 0 during single support (interior samples), m."""
     return _result("clearance", source, step, height, t, tol, "m", detail=contact)
 
 
-def limits(t: np.ndarray, values: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, what: str, source: str,
-           step: int | None = None, tol: float = 0.0, names: Sequence[str] = ()) -> CheckResult:
+def limits(
+    t: np.ndarray,
+    values: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    what: str,
+    source: str,
+    step: int | None = None,
+    tol: float = 0.0,
+    names: Sequence[str] = (),
+) -> CheckResult:
     """lower <= value <= upper per column, (N, n); infinite bounds mean no limit."""
     values = np.asarray(values, dtype=float)
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     margin = np.minimum(values - lo, hi - values)  # (N, n)
     if not np.isfinite(margin).any():
-        return CheckResult(f"limits_{what}", source, step, True, float("nan"), float("inf"), tol, None, "",
-                           "model has no limits")
+        return CheckResult(
+            f"limits_{what}",
+            source,
+            step,
+            True,
+            float("nan"),
+            float("inf"),
+            tol,
+            None,
+            "",
+            "model has no limits",
+        )
     flat = np.where(np.isfinite(margin), margin, np.inf)
     i, j = np.unravel_index(int(np.argmin(flat)), flat.shape)
     col = names[j] if names else str(j)
-    return CheckResult(f"limits_{what}", source, step, bool(flat[i, j] >= -tol), float(values[i, j]),
-                       float(flat[i, j]), tol, float(np.asarray(t)[i]), "", col)
+    return CheckResult(
+        f"limits_{what}",
+        source,
+        step,
+        bool(flat[i, j] >= -tol),
+        float(values[i, j]),
+        float(flat[i, j]),
+        tol,
+        float(np.asarray(t)[i]),
+        "",
+        col,
+    )
 
 
-def no_slip(t: np.ndarray, tangential_position: np.ndarray, *, tol: float, source: str = "simulation",
-            step: int | None = None, contact: str = "") -> CheckResult:
+def no_slip(
+    t: np.ndarray,
+    tangential_position: np.ndarray,
+    *,
+    tol: float,
+    source: str = "simulation",
+    step: int | None = None,
+    contact: str = "",
+) -> CheckResult:
     """Drift of a held contact point along the floor stays below ``tol``, m."""
     x = np.asarray(tangential_position, float)
     drift = np.abs(x - x[0]) if x.size else x
-    return _result("no_slip", source, step, tol - drift, t, 0.0, "m", worst_series=drift, detail=contact)
+    return _result(
+        "no_slip", source, step, tol - drift, t, 0.0, "m", worst_series=drift, detail=contact
+    )
 
 
-def tracking(t: np.ndarray, error: np.ndarray, *, rms_tol: float, max_tol: float, source: str = "simulation",
-             step: int | None = None, names: Sequence[str] = ()) -> CheckResult:
+def tracking(
+    t: np.ndarray,
+    error: np.ndarray,
+    *,
+    rms_tol: float,
+    max_tol: float,
+    source: str = "simulation",
+    step: int | None = None,
+    names: Sequence[str] = (),
+) -> CheckResult:
     """RMS and max joint tracking error, (N, n) rad; passes when both are below tolerance."""
     err = np.abs(np.asarray(error, float))
     rms = float(np.sqrt(np.mean(err**2))) if err.size else 0.0
@@ -177,16 +318,40 @@ def tracking(t: np.ndarray, error: np.ndarray, *, rms_tol: float, max_tol: float
     passed = rms <= rms_tol and peak <= max_tol
     margin = min(rms_tol - rms, max_tol - peak)
     col = names[j] if names else str(j)
-    return CheckResult("tracking", source, step, passed, peak, margin, max_tol,
-                       float(np.asarray(t)[i]) if err.size else None, "rad",
-                       f"rms {rms:.3g} rad (tol {rms_tol:g}), max {peak:.3g} rad at {col} (tol {max_tol:g})")
+    return CheckResult(
+        "tracking",
+        source,
+        step,
+        passed,
+        peak,
+        margin,
+        max_tol,
+        float(np.asarray(t)[i]) if err.size else None,
+        "rad",
+        f"rms {rms:.3g} rad (tol {rms_tol:g}), max {peak:.3g} rad at {col} (tol {max_tol:g})",
+    )
 
 
-def fall(t: np.ndarray, hip_height: np.ndarray, *, min_height: float, source: str = "simulation",
-         step: int | None = None) -> CheckResult:
+def fall(
+    t: np.ndarray,
+    hip_height: np.ndarray,
+    *,
+    min_height: float,
+    source: str = "simulation",
+    step: int | None = None,
+) -> CheckResult:
     """The hip stays above ``min_height`` (fall detection), m."""
-    return _result("fall", source, step, np.asarray(hip_height) - min_height, t, 0.0, "m",
-                   worst_series=hip_height, detail=f"hip must stay above {min_height:g} m")
+    return _result(
+        "fall",
+        source,
+        step,
+        np.asarray(hip_height) - min_height,
+        t,
+        0.0,
+        "m",
+        worst_series=hip_height,
+        detail=f"hip must stay above {min_height:g} m",
+    )
 
 
 def summarize(results: Sequence[CheckResult]) -> dict[str, CheckResult]:
@@ -194,6 +359,10 @@ def summarize(results: Sequence[CheckResult]) -> dict[str, CheckResult]:
     out: dict[str, CheckResult] = {}
     for r in results:
         key = f"{r.source}:{r.name}"
-        if key not in out or (not r.passed and out[key].passed) or (r.passed == out[key].passed and r.margin < out[key].margin):
+        if (
+            key not in out
+            or (not r.passed and out[key].passed)
+            or (r.passed == out[key].passed and r.margin < out[key].margin)
+        ):
             out[key] = r
     return out

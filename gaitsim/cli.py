@@ -7,12 +7,13 @@ Argument parsing, tables and exit codes only; the physics lives in the library. 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from gaitsim import models
-from gaitsim.errors import GaitsimError, ModelError
+from gaitsim.errors import GaitsimError, ModelError, TrajectoryError
 
 __all__ = ["main", "main_entry"]
 
@@ -103,9 +104,107 @@ def _cmd_models_show(args: argparse.Namespace, out) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace, out) -> int:
-    from gaitsim import demo
+    from gaitsim import cli_commands
 
-    return demo.run(out=out)
+    return cli_commands.run_demo(out)
+
+
+def _cmd_bench(args: argparse.Namespace, out) -> int:
+    import json
+
+    from gaitsim import bench
+
+    report = bench.run(quick=args.quick)
+    if args.json:
+        print(json.dumps(report, indent=2, sort_keys=True), file=out)
+    else:
+        print(bench.format_table(report), file=out)
+    return 0
+
+
+def _parse_phase(item: str) -> Any:
+    from gaitsim.trajectory import Phase
+
+    parts = item.split(":")
+    if len(parts) != 4 or not all(parts):
+        raise TrajectoryError(f"--phase must be KIND:T0:T1:SITE[,SITE...], got {item!r}")
+    kind, t0, t1, sites = parts
+    try:
+        start, end = float(t0), float(t1)
+    except ValueError:
+        raise TrajectoryError(f"--phase times must be numbers in s, got {item!r}") from None
+    return Phase(start, end, kind, tuple(s.strip() for s in sites.split(",")))
+
+
+def _cmd_import(args: argparse.Namespace, out) -> int:
+    from gaitsim import importers
+    from gaitsim.trajectory import Cyclic
+
+    phases = [_parse_phase(p) for p in args.phase] or None
+    traj = importers.import_file(
+        args.file,
+        model=args.model,
+        variant=_parse_variant(args.variant),
+        units=args.units,
+        stance=args.stance,
+        phases=phases,
+        cyclic=None if args.advance_x is None else Cyclic(advance_x=args.advance_x),
+    )
+    path = traj.save(args.output)
+    record = traj.provenance.parameters
+    print(
+        f"wrote {path}: {traj.model}, {traj.n_samples} samples over {traj.duration:.6g} s;"
+        f" qvel from {record['qvel']}, qacc from {record['qacc']}, ctrl {record['ctrl']}",
+        file=out,
+    )
+    return 0
+
+
+def _cmd_inspect(args: argparse.Namespace, out) -> int:
+    from gaitsim.trajectory import SCHEMA, SCHEMA_VERSION, GaitTrajectory
+
+    traj = GaitTrajectory.load(args.file)
+    n, t = traj.n_samples, traj.t
+    print(f"{args.file} ({SCHEMA} v{SCHEMA_VERSION})", file=out)
+    print(f"  model       {traj.model} ({_variant_label(dict(traj.variant))})", file=out)
+    print(
+        f"  samples     {n} over t = [{t[0]:.6g}, {t[-1]:.6g}] s, duration {traj.duration:.6g} s",
+        file=out,
+    )
+    print(f"  arrays      qpos/qvel/qacc ({n}, {traj.nq}), ctrl ({n}, {traj.nu})", file=out)
+    forces = ", ".join(traj.contact_forces or {}) or "none"
+    print(f"  forces      {forces}", file=out)
+    print(f"  phases      {len(traj.phases)}", file=out)
+    for i, p in enumerate(traj.phases):
+        print(
+            f"    {i:>2d}  {p.kind:<15} [{p.t0:.6g}, {p.t1:.6g}] s  {', '.join(p.contacts)}",
+            file=out,
+        )
+    print(f"  events      {len(traj.events)}", file=out)
+    for i, e in enumerate(traj.events):
+        data = ", ".join(f"{k} {v.shape}" for k, v in e.data.items()) or "no data"
+        sites = ", ".join(e.contacts) or "-"
+        print(f"    {i:>2d}  {e.kind:<15} t = {e.t:.6g} s  {sites}  [{data}]", file=out)
+    if traj.cyclic is None:
+        print("  cyclic      none (a single step)", file=out)
+    else:
+        swap = "mirror left/right" if traj.cyclic.mirror else "no mirror"
+        print(f"  cyclic      {swap}, advance_x {traj.cyclic.advance_x:.6g} m per step", file=out)
+    prov = traj.provenance
+    costs = ", ".join(f"{k}={v:.6g}" for k, v in prov.costs.items()) or "none"
+    print(f"  generator   {prov.generator} (gaitsim {prov.gaitsim_version})", file=out)
+    print(f"  parameters  {json.dumps(_plain(prov.parameters))}", file=out)
+    print(f"  costs       {costs}", file=out)
+    print(f"  solver      {json.dumps(_plain(prov.solver))}", file=out)
+    return 0
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -124,8 +223,46 @@ def _build_parser() -> argparse.ArgumentParser:
         help="variant option, repeatable",
     )
     p.set_defaults(func=_cmd_models)
-    p = sub.add_parser("demo", help="run the embedded default job")
+    p = sub.add_parser(
+        "demo", help="run the embedded default job (generate, replay 10 steps, check)"
+    )
     p.set_defaults(func=_cmd_demo)
+    p = sub.add_parser("bench", help="benchmarks as ratios measured in one run")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--quick", action="store_true", help="fewer repeats and a smaller sweep")
+    p.set_defaults(func=_cmd_bench)
+    from gaitsim.cli_commands import add_commands
+
+    add_commands(sub)
+    p = sub.add_parser("import", help="import a CSV or MATLAB .mat gait as a trajectory .npz")
+    p.add_argument("file", help="a .csv or .mat file")
+    p.add_argument("--model", required=True, help="model id, e.g. aoustin7")
+    p.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="variant option, repeatable",
+    )
+    p.add_argument(
+        "--units", choices=["rad", "deg"], help="angle units (else the file's declaration)"
+    )
+    p.add_argument("--stance", choices=["left", "right"], help="stance leg of paper coordinates")
+    p.add_argument(
+        "--phase",
+        action="append",
+        default=[],
+        metavar="KIND:T0:T1:SITE[,SITE]",
+        help="phase of the schedule, repeatable (default: one single_support phase)",
+    )
+    p.add_argument(
+        "--advance-x", type=float, metavar="M", help="chain steps: mirror and advance rootx by M"
+    )
+    p.add_argument("-o", "--output", required=True, help="trajectory file to write (.npz)")
+    p.set_defaults(func=_cmd_import)
+    p = sub.add_parser("inspect", help="summarise a trajectory .npz file")
+    p.add_argument("file", help="a trajectory .npz file")
+    p.set_defaults(func=_cmd_inspect)
     return parser
 
 

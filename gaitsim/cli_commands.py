@@ -35,7 +35,9 @@ def parse_range(text: str, *, name: str) -> list[float]:
             raise ValueError
         return values
     except ValueError:
-        raise ModelError(f"{name} must be START:STOP:STEP (STOP >= START, STEP > 0) or a comma list, got {text!r}") from None
+        raise ModelError(
+            f"{name} must be START:STOP:STEP (STOP >= START, STEP > 0) or a comma list, got {text!r}"
+        ) from None
 
 
 def write_json_atomic(path: Path, data: Any) -> Path:
@@ -60,18 +62,30 @@ def _cmd_generate(args: argparse.Namespace, out) -> int:
     from gaitsim.gaits import aoustin
 
     if args.model != "aoustin7":
-        raise ModelError(f"generate ballistic needs --model aoustin7 (point feet), got {args.model!r}")
+        raise ModelError(
+            f"generate ballistic needs --model aoustin7 (point feet), got {args.model!r}"
+        )
     if args.mu is not None and not (np.isfinite(args.mu) and args.mu >= 0):
         raise ModelError(f"--mu must be a finite value >= 0, got {args.mu}")
     if not (args.T > 0):
         raise ModelError(f"--T must be > 0 s, got {args.T}")
-    gait = aoustin.generate_ballistic(params_set=args.params, L=args.L, T=args.T,
-                                      arm_amplitude=float(np.radians(args.arm_amplitude)), branch=args.branch,
-                                      mu=args.mu, approach=args.approach, starts=args.starts)
+    gait = aoustin.generate_ballistic(
+        params_set=args.params,
+        L=args.L,
+        T=args.T,
+        arm_amplitude=float(np.radians(args.arm_amplitude)),
+        branch=args.branch,
+        mu=args.mu,
+        approach=args.approach,
+        starts=args.starts,
+    )
     path = gait.trajectory.save(args.output)
     ss, ds = gait.single_support, gait.double_support
-    print(f"ballistic step of aoustin7[{args.params}] L={args.L} m T={args.T} s a={args.arm_amplitude} deg"
-          f" ({ss.branch})", file=out)
+    print(
+        f"ballistic step of aoustin7[{args.params}] L={args.L} m T={args.T} s a={args.arm_amplitude} deg"
+        f" ({ss.branch})",
+        file=out,
+    )
     print(f"  W (eq. 10)               {ds.W:.4f} J", file=out)
     print(f"  BVP endpoint residual    {ss.residual:.2e} rad", file=out)
     print(f"  eqs (4)-(7) residual     {ds.residual:.2e}", file=out)
@@ -79,7 +93,10 @@ def _cmd_generate(args: argparse.Namespace, out) -> int:
     print(f"  min swing clearance      {ss.min_clearance * 1e3:.3f} mm", file=out)
     print(f"  CoM vertical excursion   {ss.com_excursion * 100:.2f} cm", file=out)
     print(f"  admissible               {ss.admissible}", file=out)
-    print(f"  local minima at best     {ds.report['starts_within_1e-6_of_best']}/{ds.report['starts']}", file=out)
+    print(
+        f"  local minima at best     {ds.report['starts_within_1e-6_of_best']}/{ds.report['starts']}",
+        file=out,
+    )
     print(f"  wall time                {gait.report['wall_time']:.2f} s", file=out)
     print(f"wrote {path}", file=out)
     return 0
@@ -100,45 +117,79 @@ def _cmd_sweep(args: argparse.Namespace, out) -> int:
     amps = parse_range(args.arm_amplitude, name="--arm-amplitude")
     if args.workers is not None and args.workers < 1:
         raise ModelError(f"--workers must be >= 1, got {args.workers}")
-    rows = arm_swing.sweep(params_sets=sets, Ls=Ls, Ts=Ts, amplitudes_deg=amps, out=args.output,
-                           workers=args.workers, mu=args.mu, approach=args.approach, starts=args.starts)
-    print(f"{'set':<8} {'L m':>5} {'T s':>5} {'a_opt deg':>9} {'W_min J':>9} {'where':<9} {'failed':>6}", file=out)
+    rows = arm_swing.sweep(
+        params_sets=sets,
+        Ls=Ls,
+        Ts=Ts,
+        amplitudes_deg=amps,
+        out=args.output,
+        workers=args.workers,
+        mu=args.mu,
+        approach=args.approach,
+        starts=args.starts,
+    )
+    print(
+        f"{'set':<8} {'L m':>5} {'T s':>5} {'a_opt deg':>9} {'W_min J':>9} {'where':<9} {'failed':>6}",
+        file=out,
+    )
     for s in sets:
         for L in Ls:
             for T in Ts:
                 curve = [r for r in rows if r["params_set"] == s and r["L"] == L and r["T"] == T]
                 a_opt, w_min, where = arm_swing.optimal_amplitude(curve)
                 failed = sum(r["status"] != "ok" for r in curve)
-                print(f"{s:<8} {L:>5.2f} {T:>5.2f} {a_opt:>9.2f} {w_min:>9.3f} {where:<9} {failed:>6d}", file=out)
+                print(
+                    f"{s:<8} {L:>5.2f} {T:>5.2f} {a_opt:>9.2f} {w_min:>9.3f} {where:<9} {failed:>6d}",
+                    file=out,
+                )
     print(f"wrote {args.output}", file=out)
     return 0
 
 
 # --- validate -----------------------------------------------------------------------------------
 def _check_table(result, out) -> None:
-    print(f"{'source':<10} {'check':<22} {'step':>4} {'ok':<4} {'worst':>12} {'margin':>12} {'tol':>8} {'at s':>7}  detail",
-          file=out)
+    print(
+        f"{'source':<10} {'check':<22} {'step':>4} {'ok':<4} {'worst':>12} {'margin':>12} {'tol':>8} {'at s':>7}  detail",
+        file=out,
+    )
     for c in result.checks:
         at = f"{c.time:.3f}" if c.time is not None else "-"
         step = "-" if c.step is None else str(c.step)
-        print(f"{c.source:<10} {c.name:<22} {step:>4} {'yes' if c.passed else 'NO':<4} {c.worst:>12.5g}"
-              f" {c.margin:>12.5g} {c.tolerance:>8.2g} {at:>7}  {c.detail}", file=out)
+        print(
+            f"{c.source:<10} {c.name:<22} {step:>4} {'yes' if c.passed else 'NO':<4} {c.worst:>12.5g}"
+            f" {c.margin:>12.5g} {c.tolerance:>8.2g} {at:>7}  {c.detail}",
+            file=out,
+        )
 
 
 def _validate(trajectory, args: argparse.Namespace, out, out_dir: Path) -> int:
     import replay
 
-    result = replay.replay(trajectory, steps=args.steps, reset=args.reset, pulse_width=args.pulse_width,
-                           friction=args.friction, clock=args.clock)
+    result = replay.replay(
+        trajectory,
+        steps=args.steps,
+        reset=args.reset,
+        pulse_width=args.pulse_width,
+        friction=args.friction,
+        clock=args.clock,
+    )
     _check_table(result, out)
     report = result.report()
     report["wall_time"] = None  # kept out so identical inputs give identical files
     path = write_json_atomic(out_dir / "report.json", report)
     rms = np.degrees(report["tracking"]["rms_rad"])
-    print(f"\n{result.steps_completed}/{args.steps} steps, tracking RMS {rms:.3f} deg, "
-          f"{'PASSED' if result.passed else 'FAILED'}", file=out)
+    print(
+        f"\n{result.steps_completed}/{args.steps} steps, tracking RMS {rms:.3f} deg, "
+        f"{'PASSED' if result.passed else 'FAILED'}",
+        file=out,
+    )
     if not result.passed:
-        print("failed: " + ", ".join(report["failed"]) + (f"; {result.failure}" if result.failure else ""), file=out)
+        print(
+            "failed: "
+            + ", ".join(report["failed"])
+            + (f"; {result.failure}" if result.failure else ""),
+            file=out,
+        )
     print(f"wrote {path}", file=out)
     return 0 if result.passed else 1
 
@@ -162,15 +213,25 @@ def run_demo(out) -> int:
     from gaitsim.gaits import aoustin
 
     mu = dynamics.floor_friction(models.load_model("aoustin7"))
-    print(f"gaitsim demo: the ballistic gait of aoustin7 (winter set) at L = 0.45 m, T = 0.5 s, "
-          f"a = 36.8 deg, impulsive reactions within the floor's mu = {mu:g}", file=out)
-    gait = aoustin.generate_ballistic(L=0.45, T=0.5, arm_amplitude=float(np.radians(36.8)), mu=mu, starts=16)
+    print(
+        f"gaitsim demo: the ballistic gait of aoustin7 (winter set) at L = 0.45 m, T = 0.5 s, "
+        f"a = 36.8 deg, impulsive reactions within the floor's mu = {mu:g}",
+        file=out,
+    )
+    gait = aoustin.generate_ballistic(
+        L=0.45, T=0.5, arm_amplitude=float(np.radians(36.8)), mu=mu, starts=16
+    )
     out_dir = Path("runs/demo")
     out_dir.mkdir(parents=True, exist_ok=True)
     gait.trajectory.save(out_dir / "gait.npz")
-    print(f"generated in {gait.report['wall_time']:.1f} s: W = {gait.double_support.W:.3f} J, BVP residual "
-          f"{gait.single_support.residual:.1e} rad; replaying 10 steps in MuJoCo", file=out)
-    args = argparse.Namespace(steps=10, reset="ideal", pulse_width=0.002, friction=None, clock="auto")
+    print(
+        f"generated in {gait.report['wall_time']:.1f} s: W = {gait.double_support.W:.3f} J, BVP residual "
+        f"{gait.single_support.residual:.1e} rad; replaying 10 steps in MuJoCo",
+        file=out,
+    )
+    args = argparse.Namespace(
+        steps=10, reset="ideal", pulse_width=0.002, friction=None, clock="auto"
+    )
     return _validate(gait.trajectory, args, out, out_dir)
 
 
@@ -178,14 +239,20 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     """Adds ``generate``, ``sweep`` and ``validate`` to the ``gaitsim`` parser."""
     gen = sub.add_parser("generate", help="generate an optimal gait")
     gsub = gen.add_subparsers(dest="generator", required=True)
-    p = gsub.add_parser("ballistic", help="Aoustin & Formal'skii ballistic step with impulsive double support")
+    p = gsub.add_parser(
+        "ballistic", help="Aoustin & Formal'skii ballistic step with impulsive double support"
+    )
     p.add_argument("--model", default="aoustin7")
     p.add_argument("--params", default="winter", help="parameter set: winter, printed, decimal")
     p.add_argument("--L", type=float, default=0.45, help="half-step length, m")
     p.add_argument("--T", type=float, default=0.5, help="single-support duration, s")
     p.add_argument("--arm-amplitude", type=float, default=36.8, help="arm amplitude a, deg")
-    p.add_argument("--branch", default="knee-forward", choices=["knee-forward", "knee-backward", "symmetric"])
-    p.add_argument("--mu", type=float, default=None, help="friction cone on the impulsive reactions")
+    p.add_argument(
+        "--branch", default="knee-forward", choices=["knee-forward", "knee-backward", "symmetric"]
+    )
+    p.add_argument(
+        "--mu", type=float, default=None, help="friction cone on the impulsive reactions"
+    )
     p.add_argument("--approach", action="store_true", help="landing tip must approach the floor")
     p.add_argument("--starts", type=int, default=32, help="local solves of the W minimisation")
     p.add_argument("-o", "--output", default="gait.npz")
@@ -205,7 +272,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", default="curves.csv")
     p.set_defaults(func=_cmd_sweep)
 
-    p = sub.add_parser("validate", help="replay a gait in MuJoCo and check it (exit 0 ok, 1 a check failed)")
+    p = sub.add_parser(
+        "validate", help="replay a gait in MuJoCo and check it (exit 0 ok, 1 a check failed)"
+    )
     p.add_argument("gait", help="gait file (.npz)")
     p.add_argument("--steps", type=int, default=10)
     p.add_argument("--reset", default="ideal", choices=["ideal", "pulse"])

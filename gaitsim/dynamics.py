@@ -59,7 +59,9 @@ def state(biped: Biped, qpos: np.ndarray, qvel: np.ndarray | None = None) -> muj
     if qvel is not None:
         qvel = np.asarray(qvel, dtype=float)
         if qvel.shape != (biped.nv,):
-            raise ModelError(f"qvel must have shape ({biped.nv},) for {biped.name!r}, got {qvel.shape}")
+            raise ModelError(
+                f"qvel must have shape ({biped.nv},) for {biped.name!r}, got {qvel.shape}"
+            )
         data.qvel[:] = qvel
     mujoco.mj_forward(biped.model, data)
     return data
@@ -70,7 +72,9 @@ def _check_contacts(biped: Biped, contacts: Sequence[str]) -> tuple[str, ...]:
     known = biped.all_contact_sites
     for site in contacts:
         if site not in known:
-            raise ModelError(f"unknown contact site {site!r} for {biped.name!r}; available: {list(known)}")
+            raise ModelError(
+                f"unknown contact site {site!r} for {biped.name!r}; available: {list(known)}"
+            )
     if len(set(contacts)) != len(contacts):
         raise ModelError(f"contact set has repeated sites: {list(contacts)}")
     return contacts
@@ -100,7 +104,9 @@ def contact_jacobian(biped: Biped, data: mujoco.MjData, contacts: Sequence[str])
     return jac
 
 
-def contact_jacobian_dot_qvel(biped: Biped, data: mujoco.MjData, contacts: Sequence[str]) -> np.ndarray:
+def contact_jacobian_dot_qvel(
+    biped: Biped, data: mujoco.MjData, contacts: Sequence[str]
+) -> np.ndarray:
     """Returns Jdot_c qvel, (2k,): the contact points' acceleration at zero qacc, m/s^2."""
     contacts = _check_contacts(biped, contacts)
     out = np.zeros(2 * len(contacts))
@@ -193,7 +199,9 @@ def forward_dynamics(
     jac = contact_jacobian(biped, data, contacts)
     minv_jt = np.linalg.solve(m, jac.T)
     minv_rhs = np.linalg.solve(m, rhs)
-    lam, rank = _pinv_solve(jac @ minv_jt, -contact_jacobian_dot_qvel(biped, data, contacts) - jac @ minv_rhs)
+    lam, rank = _pinv_solve(
+        jac @ minv_jt, -contact_jacobian_dot_qvel(biped, data, contacts) - jac @ minv_rhs
+    )
     qacc = minv_rhs + minv_jt @ lam
     return ForwardDynamics(qacc, contact_forces_matrix(lam), contacts, rank)
 
@@ -388,7 +396,9 @@ def _min_torque_split(
         # no feasible split: keep the least-violating one closest to the optimum
         cons = [{"type": "ineq", "fun": lambda s: worst + 1e-12 - (cones @ s - bound).max()}]
         s0 = lp.x[:d] if lp.success else s_opt
-        res = scipy.optimize.minimize(lambda s: np.sum((a @ s + c) ** 2), s0, constraints=cons, method="SLSQP")
+        res = scipy.optimize.minimize(
+            lambda s: np.sum((a @ s + c) ** 2), s0, constraints=cons, method="SLSQP"
+        )
         s = res.x if res.success else s0
         z = z0 + basis @ s
         return z[:nu], z[nu:], "infeasible"
@@ -440,17 +450,25 @@ class ImpulseResult:
 
 
 def _impulsive(
-    biped: Biped, data: mujoco.MjData, contacts: tuple[str, ...], qvel: np.ndarray, joint_impulses: np.ndarray
+    biped: Biped,
+    data: mujoco.MjData,
+    contacts: tuple[str, ...],
+    qvel: np.ndarray,
+    joint_impulses: np.ndarray,
 ) -> ImpulseResult:
     m = mass_matrix(biped, data)
     p = m @ qvel + biped.actuation_matrix @ joint_impulses
     if not contacts:
-        return ImpulseResult(qvel, np.linalg.solve(m, p), np.zeros((0, 2)), joint_impulses, contacts, 0)
+        return ImpulseResult(
+            qvel, np.linalg.solve(m, p), np.zeros((0, 2)), joint_impulses, contacts, 0
+        )
     jac = contact_jacobian(biped, data, contacts)
     minv_jt = np.linalg.solve(m, jac.T)
     minv_p = np.linalg.solve(m, p)
     imp, rank = _pinv_solve(jac @ minv_jt, -jac @ minv_p)
-    return ImpulseResult(qvel, minv_p + minv_jt @ imp, contact_forces_matrix(imp), joint_impulses, contacts, rank)
+    return ImpulseResult(
+        qvel, minv_p + minv_jt @ imp, contact_forces_matrix(imp), joint_impulses, contacts, rank
+    )
 
 
 def impact_map(
@@ -495,6 +513,8 @@ def impulsive_jump(
     held = _check_contacts(biped, held)
     joint_impulses = np.asarray(joint_impulses, dtype=float)
     if joint_impulses.shape != (biped.nu,):
-        raise ModelError(f"joint_impulses must have shape ({biped.nu},), got {joint_impulses.shape}")
+        raise ModelError(
+            f"joint_impulses must have shape ({biped.nu},), got {joint_impulses.shape}"
+        )
     qvel = np.array(data.qvel if qvel is None else qvel, dtype=float)
     return _impulsive(biped, data, held, qvel, joint_impulses)

@@ -10,4 +10,12 @@ from replay.controller import ComputedTorque, Gains, default_gains
 from replay.reset import ResetRecord
 from replay.sim import ReplayOptions, ReplayResult, replay
 
-__all__ = ["ComputedTorque", "Gains", "ReplayOptions", "ReplayResult", "ResetRecord", "default_gains", "replay"]
+__all__ = [
+    "ComputedTorque",
+    "Gains",
+    "ReplayOptions",
+    "ReplayResult",
+    "ResetRecord",
+    "default_gains",
+    "replay",
+]

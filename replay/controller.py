@@ -56,13 +56,21 @@ class ComputedTorque:
         self.statuses: dict[str, int] = {}
 
     def desired_qacc(
-        self, data: mujoco.MjData, qpos_ref: np.ndarray, qvel_ref: np.ndarray, qacc_ref: np.ndarray,
+        self,
+        data: mujoco.MjData,
+        qpos_ref: np.ndarray,
+        qvel_ref: np.ndarray,
+        qacc_ref: np.ndarray,
         contacts: Sequence[str],
     ) -> np.ndarray:
         """Returns the full desired acceleration (nv,) consistent with the held contacts."""
         g = self.gains
         dofs = self.dofs
-        a_des = qacc_ref[dofs] + g.kd * (qvel_ref[dofs] - data.qvel[dofs]) + g.kp * (qpos_ref[dofs] - data.qpos[dofs])
+        a_des = (
+            qacc_ref[dofs]
+            + g.kd * (qvel_ref[dofs] - data.qvel[dofs])
+            + g.kp * (qpos_ref[dofs] - data.qpos[dofs])
+        )
         nv = self.biped.nv
         sel = np.zeros((dofs.size, nv))
         sel[np.arange(dofs.size), dofs] = 1.0
@@ -78,7 +86,11 @@ class ComputedTorque:
         return qacc
 
     def phase_task(
-        self, data: mujoco.MjData, qpos_ref: np.ndarray, qvel_ref: np.ndarray, qacc_ref: np.ndarray,
+        self,
+        data: mujoco.MjData,
+        qpos_ref: np.ndarray,
+        qvel_ref: np.ndarray,
+        qacc_ref: np.ndarray,
         phase_row: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Virtual constraints: the actuated joints follow the reference as functions of the
@@ -97,12 +109,22 @@ class ComputedTorque:
         sel = np.zeros((dofs.size, self.biped.nv))
         sel[np.arange(dofs.size), dofs] = 1.0
         c = sel - np.outer(d1, phase_row)
-        r = d2 * s_dot**2 + g.kd * (d1 * s_dot - data.qvel[dofs]) + g.kp * (qpos_ref[dofs] - data.qpos[dofs])
+        r = (
+            d2 * s_dot**2
+            + g.kd * (d1 * s_dot - data.qvel[dofs])
+            + g.kp * (qpos_ref[dofs] - data.qpos[dofs])
+        )
         return c, r
 
     def __call__(
-        self, data: mujoco.MjData, qpos_ref: np.ndarray, qvel_ref: np.ndarray, qacc_ref: np.ndarray,
-        contacts: Sequence[str], *, phase_row: np.ndarray | None = None,
+        self,
+        data: mujoco.MjData,
+        qpos_ref: np.ndarray,
+        qvel_ref: np.ndarray,
+        qacc_ref: np.ndarray,
+        contacts: Sequence[str],
+        *,
+        phase_row: np.ndarray | None = None,
     ) -> tuple[np.ndarray, dynamics.InverseDynamics]:
         """Returns ``(ctrl (nu,), inverse-dynamics result)`` for the current state in ``data``.
 
@@ -111,7 +133,11 @@ class ComputedTorque:
         function of the phase variable (see `phase_task`), else of time.
         """
         qacc = self.desired_qacc(data, qpos_ref, qvel_ref, qacc_ref, contacts)
-        task = None if phase_row is None else self.phase_task(data, qpos_ref, qvel_ref, qacc_ref, phase_row)
+        task = (
+            None
+            if phase_row is None
+            else self.phase_task(data, qpos_ref, qvel_ref, qacc_ref, phase_row)
+        )
         inv = dynamics.inverse_dynamics(self.biped, data, qacc, contacts, mu=self.mu, task=task)
         ctrl = np.clip(inv.ctrl, self.lo, self.hi)
         self.calls += 1

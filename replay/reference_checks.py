@@ -10,7 +10,9 @@ from gaitsim.trajectory import GaitTrajectory
 __all__ = ["check_reference"]
 
 
-def check_reference(trajectory: GaitTrajectory, biped: models.Biped, *, mu: float) -> list[checks.CheckResult]:
+def check_reference(
+    trajectory: GaitTrajectory, biped: models.Biped, *, mu: float
+) -> list[checks.CheckResult]:
     """Checks one step of the reference: reference contact forces (unilateral, friction), swing
     clearance by forward kinematics, the impulsive reactions and take-off of each reset event,
     and joint/torque limits. When the trajectory has no reference forces, they are recomputed
@@ -26,11 +28,19 @@ def check_reference(trajectory: GaitTrajectory, biped: models.Biped, *, mu: floa
             if trajectory.contact_forces is not None and site in trajectory.contact_forces:
                 f = np.asarray(trajectory.contact_forces[site])[mask]
             if f is None:
-                f = np.array([
-                    dynamics.inverse_dynamics(biped, dynamics.state(biped, q, v), a, ph.contacts, mu=mu).forces[
-                        ph.contacts.index(site)]
-                    for q, v, a in zip(trajectory.qpos[mask], trajectory.qvel[mask], trajectory.qacc[mask], strict=True)
-                ])
+                f = np.array(
+                    [
+                        dynamics.inverse_dynamics(
+                            biped, dynamics.state(biped, q, v), a, ph.contacts, mu=mu
+                        ).forces[ph.contacts.index(site)]
+                        for q, v, a in zip(
+                            trajectory.qpos[mask],
+                            trajectory.qvel[mask],
+                            trajectory.qacc[mask],
+                            strict=True,
+                        )
+                    ]
+                )
             out.append(checks.unilateral(t[mask], f[:, 1], source=src, step=0, contact=site))
             out.append(checks.friction_cone(t[mask], f, mu=mu, source=src, step=0, contact=site))
         # clearance of the feet that are not in contact, interior samples of the phase
@@ -42,7 +52,11 @@ def check_reference(trajectory: GaitTrajectory, biped: models.Biped, *, mu: floa
             for i in idx:
                 d = dynamics.state(biped, trajectory.qpos[i])
                 heights.append(min(d.site(s).xpos[2] for s in free))
-            out.append(checks.clearance(t[idx], np.array(heights), source=src, step=0, contact=",".join(free)))
+            out.append(
+                checks.clearance(
+                    t[idx], np.array(heights), source=src, step=0, contact=",".join(free)
+                )
+            )
     for ev in trajectory.events:
         if ev.kind != "impulsive_reset":
             continue
@@ -55,15 +69,41 @@ def check_reference(trajectory: GaitTrajectory, biped: models.Biped, *, mu: floa
             i = int(np.argmin(np.abs(t - ev.t)))
             d = dynamics.state(biped, trajectory.qpos[i], np.asarray(ev.data["qvel_plus"]))
             hind = [s for s in ev.contacts[1:]]
-            vz = min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in hind) if hind else 0.0
-            out.append(checks.takeoff(ev.t, vz, source=src, step=0, tol=1e-9, contact=",".join(hind)))
+            vz = (
+                min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in hind)
+                if hind
+                else 0.0
+            )
+            out.append(
+                checks.takeoff(ev.t, vz, source=src, step=0, tol=1e-9, contact=",".join(hind))
+            )
     names = [biped.joint_names[i] for i in biped.actuated_dofs]
     lo = np.where(m.jnt_limited, m.jnt_range[:, 0], -np.inf)[[m.joint(n).id for n in names]]
     hi = np.where(m.jnt_limited, m.jnt_range[:, 1], np.inf)[[m.joint(n).id for n in names]]
-    out.append(checks.limits(t, trajectory.qpos[:, biped.actuated_dofs], lo, hi, what="position", source=src, step=0,
-                             names=names))
+    out.append(
+        checks.limits(
+            t,
+            trajectory.qpos[:, biped.actuated_dofs],
+            lo,
+            hi,
+            what="position",
+            source=src,
+            step=0,
+            names=names,
+        )
+    )
     clo = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 0], -np.inf)
     chi = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 1], np.inf)
-    out.append(checks.limits(t, trajectory.ctrl, clo, chi, what="torque", source=src, step=0,
-                             names=list(biped.actuator_names)))
+    out.append(
+        checks.limits(
+            t,
+            trajectory.ctrl,
+            clo,
+            chi,
+            what="torque",
+            source=src,
+            step=0,
+            names=list(biped.actuator_names),
+        )
+    )
     return out

@@ -71,7 +71,9 @@ class ResetRecord:
         return out
 
 
-def target_velocity(biped: Biped, data: mujoco.MjData, qvel_ref: np.ndarray, landing: str) -> np.ndarray:
+def target_velocity(
+    biped: Biped, data: mujoco.MjData, qvel_ref: np.ndarray, landing: str
+) -> np.ndarray:
     """Projects the reference post-impulse velocity onto ``J_landing qvel = 0`` at the actual
     configuration, with the least change in the metric of the mass matrix."""
     m = dynamics.mass_matrix(biped, data)
@@ -110,10 +112,22 @@ def apply_reset(
     target = target_velocity(biped, data, qvel_ref, landing)
     feasible, detail = True, ""
     try:
-        ds = impulsive.solve_double_support(biped, np.array(data.qpos), qvel_before, target, hind=hind,
-                                            landing=landing, mu=mu, starts=starts)
+        ds = impulsive.solve_double_support(
+            biped,
+            np.array(data.qpos),
+            qvel_before,
+            target,
+            hind=hind,
+            landing=landing,
+            mu=mu,
+            starts=starts,
+        )
         i_minus, i_plus, w = ds.I_minus, ds.I_plus, ds.W
-        ground = {"R1_minus": ds.impulse_R1_minus, "R2": ds.impulse_R2, "R2_plus": ds.impulse_R2_plus}
+        ground = {
+            "R1_minus": ds.impulse_R1_minus,
+            "R2": ds.impulse_R2,
+            "R2_plus": ds.impulse_R2_plus,
+        }
     except GaitsimError as exc:
         feasible, detail = False, str(exc)
         # no admissible impulsive control: the least-norm impulses of eqs (4)-(7) for the record

@@ -23,7 +23,9 @@ _LATE_FRACTION = 0.25  # a step whose touchdown is later than T (1 + this) has f
 _SETTLE = 0.02  # s after a reset during which soft-contact transients are not judged
 _FALL_HEIGHT = 0.5  # m, hip height below which the biped has fallen
 _SLIP_TOL = 2e-3  # m, stance-tip drift allowed per step
-_GRAZE_TOL = 1e-3  # m, how far below z = 0 a swing point may dip (soft-contact sinkage of the stance point)
+_GRAZE_TOL = (
+    1e-3  # m, how far below z = 0 a swing point may dip (soft-contact sinkage of the stance point)
+)
 _FORCE_TOL = 1e-3  # N, friction and unilateral slack for soft contacts
 _CTRL_ABSURD = 1e5  # N*m, torques beyond this mean the controller has diverged
 _RMS_TOL = np.radians(1.0)
@@ -61,12 +63,18 @@ class ReplayOptions:
     def __post_init__(self) -> None:
         if self.clock not in ("auto", "time", "phase"):
             raise TrajectoryError(f"clock must be 'auto', 'time' or 'phase', got {self.clock!r}")
-        if isinstance(self.steps, bool) or not isinstance(self.steps, int | np.integer) or self.steps < 1:
+        if (
+            isinstance(self.steps, bool)
+            or not isinstance(self.steps, int | np.integer)
+            or self.steps < 1
+        ):
             raise TrajectoryError(f"steps must be an integer >= 1, got {self.steps!r}")
         if self.reset not in ("ideal", "pulse"):
             raise TrajectoryError(f"reset must be 'ideal' or 'pulse', got {self.reset!r}")
         if not (np.isfinite(self.pulse_width) and self.pulse_width > 0):
-            raise TrajectoryError(f"pulse_width must be a finite value > 0 s, got {self.pulse_width!r}")
+            raise TrajectoryError(
+                f"pulse_width must be a finite value > 0 s, got {self.pulse_width!r}"
+            )
         if self.friction is not None and not (np.isfinite(self.friction) and self.friction >= 0):
             raise TrajectoryError(f"friction must be a finite value >= 0, got {self.friction!r}")
 
@@ -135,34 +143,41 @@ class ReplayResult:
     def report(self) -> dict[str, Any]:
         """Returns the machine-readable report (JSON data, deterministic for identical inputs)."""
         err = self.tracking_error()
-        return _jsonable({
-            "passed": self.passed,
-            "model": self.model,
-            "variant": dict(self.variant),
-            "options": {
-                "steps": self.options.steps,
-                "reset": self.options.reset,
-                "pulse_width": self.options.pulse_width,
-                "gains": dataclasses.asdict(self.options.gains),
-                "friction": self.options.friction,
-                "clock": self.options.clock,
-            },
-            "steps_completed": self.steps_completed,
-            "fell": self.fell,
-            "failure": self.failure,
-            "checks": [c.to_json() for c in self.checks],
-            "failed": [f"{c.source}:{c.name}" + (f" (step {c.step})" if c.step is not None else "")
-                       for c in self.failed_checks()],
-            "tracking": {
-                "rms_rad": float(np.sqrt(np.mean(err**2))) if err.size else 0.0,
-                "max_rad": float(np.max(np.abs(err))) if err.size else 0.0,
-            },
-            "touchdowns": [{"step": s, "time": t, "reference_time": r, "early_s": r - t} for s, t, r in self.touchdowns],
-            "resets": [r.to_json() for r in self.resets],
-            "clipped_steps": self.clipped_steps,
-            "sim_time": float(self.t[-1]) if self.t.size else 0.0,
-            "samples": int(self.t.size),
-        })
+        return _jsonable(
+            {
+                "passed": self.passed,
+                "model": self.model,
+                "variant": dict(self.variant),
+                "options": {
+                    "steps": self.options.steps,
+                    "reset": self.options.reset,
+                    "pulse_width": self.options.pulse_width,
+                    "gains": dataclasses.asdict(self.options.gains),
+                    "friction": self.options.friction,
+                    "clock": self.options.clock,
+                },
+                "steps_completed": self.steps_completed,
+                "fell": self.fell,
+                "failure": self.failure,
+                "checks": [c.to_json() for c in self.checks],
+                "failed": [
+                    f"{c.source}:{c.name}" + (f" (step {c.step})" if c.step is not None else "")
+                    for c in self.failed_checks()
+                ],
+                "tracking": {
+                    "rms_rad": float(np.sqrt(np.mean(err**2))) if err.size else 0.0,
+                    "max_rad": float(np.max(np.abs(err))) if err.size else 0.0,
+                },
+                "touchdowns": [
+                    {"step": s, "time": t, "reference_time": r, "early_s": r - t}
+                    for s, t, r in self.touchdowns
+                ],
+                "resets": [r.to_json() for r in self.resets],
+                "clipped_steps": self.clipped_steps,
+                "sim_time": float(self.t[-1]) if self.t.size else 0.0,
+                "samples": int(self.t.size),
+            }
+        )
 
 
 def _jsonable(value: Any) -> Any:
@@ -192,7 +207,9 @@ def _interp(ref: GaitTrajectory, tau: float) -> tuple[np.ndarray, np.ndarray, np
     return lerp(ref.qpos), lerp(ref.qvel), lerp(ref.qacc)
 
 
-def _phase_variable(biped: models.Biped, ref: GaitTrajectory, clock: str) -> tuple[np.ndarray | None, np.ndarray]:
+def _phase_variable(
+    biped: models.Biped, ref: GaitTrajectory, clock: str
+) -> tuple[np.ndarray | None, np.ndarray]:
     """Returns ``(row, s_ref)``: the stance angle s = row . qpos and its reference samples, or
     ``(None, [])`` for the time clock."""
     if clock == "time" or len(ref.phases) != 1:
@@ -207,7 +224,9 @@ def _phase_variable(biped: models.Biped, ref: GaitTrajectory, clock: str) -> tup
     s_ref = ref.qpos @ row
     if not np.all(np.diff(s_ref) > 0):
         if clock == "phase":
-            raise TrajectoryError(f"clock='phase' needs a stance angle increasing over the step, {body} is not")
+            raise TrajectoryError(
+                f"clock='phase' needs a stance angle increasing over the step, {body} is not"
+            )
         return None, np.zeros(0)
     return row, s_ref
 
@@ -223,7 +242,9 @@ def _set_friction(biped: models.Biped, mu: float) -> None:
         m.geom_friction[g, 0] = mu
 
 
-def replay(trajectory: GaitTrajectory, *, options: ReplayOptions | None = None, **kwargs: Any) -> ReplayResult:
+def replay(
+    trajectory: GaitTrajectory, *, options: ReplayOptions | None = None, **kwargs: Any
+) -> ReplayResult:
     """Replays a reference gait in MuJoCo under computed torque over chained steps.
 
     Args:
@@ -239,7 +260,9 @@ def replay(trajectory: GaitTrajectory, *, options: ReplayOptions | None = None, 
     """
     options = dataclasses.replace(options or ReplayOptions(), **kwargs)
     if options.steps > 1 and trajectory.cyclic is None:
-        raise TrajectoryError("steps > 1 needs a trajectory with a cyclic relabelling, got cyclic=None")
+        raise TrajectoryError(
+            "steps > 1 needs a trajectory with a cyclic relabelling, got cyclic=None"
+        )
     wall0 = time.perf_counter()
     biped = models.load_model(trajectory.model, **trajectory.variant)
     if options.friction is not None:
@@ -252,7 +275,9 @@ def replay(trajectory: GaitTrajectory, *, options: ReplayOptions | None = None, 
     mujoco.mj_forward(m, data)
     ctl = ComputedTorque(biped, options.gains, mu=mu)
     sites = biped.all_contact_sites
-    sensor_adr = {side: m.sensor_adr[m.sensor(f"{side}_foot_contact").id] for side in ("left", "right")}
+    sensor_adr = {
+        side: m.sensor_adr[m.sensor(f"{side}_foot_contact").id] for side in ("left", "right")
+    }
     site_ids = {s: m.site(s).id for s in sites}
     dt = m.opt.timestep
     rec: dict[str, list] = {k: [] for k in ("t", "qpos", "qvel", "qref", "ctrl", "step", "com")}
@@ -261,7 +286,9 @@ def replay(trajectory: GaitTrajectory, *, options: ReplayOptions | None = None, 
     points = {s: [] for s in sites}
     touchdowns: list[tuple[int, float, float]] = []
     resets: list[ResetRecord] = []
-    results: list[checks.CheckResult] = list(reference_checks.check_reference(trajectory, biped, mu=mu))
+    results: list[checks.CheckResult] = list(
+        reference_checks.check_reference(trajectory, biped, mu=mu)
+    )
     step_bounds: list[tuple[int, int, int]] = []  # (step, first sample, last sample)
     fell = False
     failure = ""
@@ -286,7 +313,9 @@ def replay(trajectory: GaitTrajectory, *, options: ReplayOptions | None = None, 
                 break
             if landing is not None and tau > _TOUCHDOWN_FRACTION * duration:
                 # touchdown: the landing point reaches the level of the (soft-contact sunk) stance point
-                level = min(data.site_xpos[site_ids[c]][2] for c in (phase or ref.phases[-1]).contacts)
+                level = min(
+                    data.site_xpos[site_ids[c]][2] for c in (phase or ref.phases[-1]).contacts
+                )
                 if data.site_xpos[site_ids[landing]][2] <= min(level, 0.0):
                     touched = True
                     break
@@ -316,7 +345,9 @@ def replay(trajectory: GaitTrajectory, *, options: ReplayOptions | None = None, 
             for s, sid in site_ids.items():
                 points[s].append(np.array(data.site_xpos[sid][[0, 2]]))
             data.ctrl[:] = ctrl
-            mujoco.mj_step2(m, data)  # constraint forces and sensors of the recorded state; integrate
+            mujoco.mj_step2(
+                m, data
+            )  # constraint forces and sensors of the recorded state; integrate
             for side, adr in sensor_adr.items():
                 found = data.sensordata[adr] > 0
                 f = -data.sensordata[adr + 1 : adr + 4]  # ground reaction on the foot
@@ -339,8 +370,18 @@ def replay(trajectory: GaitTrajectory, *, options: ReplayOptions | None = None, 
         hind = [s for s in event.contacts if s != landing][0]
         mujoco.mj_forward(m, data)
         try:
-            record = apply_reset(biped, data, step=k, reference_time=float(event.t - ref.t[0]), event_data=dict(event.data),
-                                 hind=hind, landing=landing, mode=options.reset, pulse_width=options.pulse_width, mu=mu)
+            record = apply_reset(
+                biped,
+                data,
+                step=k,
+                reference_time=float(event.t - ref.t[0]),
+                event_data=dict(event.data),
+                hind=hind,
+                landing=landing,
+                mode=options.reset,
+                pulse_width=options.pulse_width,
+                mu=mu,
+            )
         except GaitsimError as exc:  # pragma: no cover - reported as a failed check below
             raise PhysicsDivergenceError(f"impulsive reset failed at step {k}: {exc}") from exc
         resets.append(record)
@@ -349,19 +390,35 @@ def replay(trajectory: GaitTrajectory, *, options: ReplayOptions | None = None, 
     arr = {k: np.array(v) for k, v in rec.items()}
     result_forces = {side: np.array(v).reshape(-1, 2) for side, v in forces.items()}
     result = ReplayResult(
-        t=arr["t"], qpos=arr["qpos"], qvel=arr["qvel"], qpos_ref=arr["qref"], ctrl=arr["ctrl"],
-        step=arr["step"].astype(int), contact_forces=result_forces,
+        t=arr["t"],
+        qpos=arr["qpos"],
+        qvel=arr["qvel"],
+        qpos_ref=arr["qref"],
+        ctrl=arr["ctrl"],
+        step=arr["step"].astype(int),
+        contact_forces=result_forces,
         contact_points={s: np.array(v).reshape(-1, 2) for s, v in points.items()},
-        com=arr["com"].reshape(-1, 2), zmp={s: np.array(v) for s, v in zmp.items()},
-        touchdowns=touchdowns, resets=resets, checks=[], steps_completed=completed, fell=fell, failure=failure,
-        clipped_steps=ctl.clipped_steps, wall_time=0.0, options=options, model=biped.name,
+        com=arr["com"].reshape(-1, 2),
+        zmp={s: np.array(v) for s, v in zmp.items()},
+        touchdowns=touchdowns,
+        resets=resets,
+        checks=[],
+        steps_completed=completed,
+        fell=fell,
+        failure=failure,
+        clipped_steps=ctl.clipped_steps,
+        wall_time=0.0,
+        options=options,
+        model=biped.name,
         variant=dict(biped.variant),
     )
     results += _simulation_checks(trajectory, biped, result, step_bounds, mu=mu, dt=dt)
     return dataclasses.replace(result, checks=results, wall_time=time.perf_counter() - wall0)
 
 
-def _simulation_checks(trajectory, biped, res: ReplayResult, bounds, *, mu: float, dt: float) -> list[checks.CheckResult]:
+def _simulation_checks(
+    trajectory, biped, res: ReplayResult, bounds, *, mu: float, dt: float
+) -> list[checks.CheckResult]:
     out: list[checks.CheckResult] = []
     src = "simulation"
     dofs = biped.actuated_dofs
@@ -377,18 +434,43 @@ def _simulation_checks(trajectory, biped, res: ReplayResult, bounds, *, mu: floa
         stance_side = stance[0].split("_", 1)[0]
         swing_side = "right" if stance_side == "left" else "left"
         f = res.contact_forces[stance_side][sl]
-        out.append(checks.unilateral(t[settle], f[settle, 1], source=src, step=k, tol=_FORCE_TOL,
-                                     contact=f"{stance_side} foot"))
-        out.append(checks.friction_cone(t[settle], f[settle], mu=mu, source=src, step=k, tol=_FORCE_TOL,
-                                        contact=f"{stance_side} foot"))
+        out.append(
+            checks.unilateral(
+                t[settle],
+                f[settle, 1],
+                source=src,
+                step=k,
+                tol=_FORCE_TOL,
+                contact=f"{stance_side} foot",
+            )
+        )
+        out.append(
+            checks.friction_cone(
+                t[settle],
+                f[settle],
+                mu=mu,
+                source=src,
+                step=k,
+                tol=_FORCE_TOL,
+                contact=f"{stance_side} foot",
+            )
+        )
         for site in stance:
             x = res.contact_points[site][sl, 0]
             out.append(checks.no_slip(t[settle], x[settle], tol=_SLIP_TOL, step=k, contact=site))
         swing_sites = biped.contact_sites[swing_side]
         heights = np.min(np.stack([res.contact_points[s][sl, 1] for s in swing_sites]), axis=0)
         interior = (t > t[0] + _SETTLE) & (np.arange(t.size) < t.size - 1)
-        out.append(checks.clearance(t[interior], heights[interior], source=src, step=k, tol=_GRAZE_TOL,
-                                    contact=f"{swing_side} foot"))
+        out.append(
+            checks.clearance(
+                t[interior],
+                heights[interior],
+                source=src,
+                step=k,
+                tol=_GRAZE_TOL,
+                contact=f"{swing_side} foot",
+            )
+        )
         err = res.qpos_ref[sl][:, dofs] - res.qpos[sl][:, dofs]
         out.append(checks.tracking(t, err, rms_tol=_RMS_TOL, max_tol=_MAX_TOL, step=k, names=names))
         hip = res.qpos[sl][:, biped.joint_index("rootz")] + biped.model.body("trunk").pos[2]
@@ -396,27 +478,71 @@ def _simulation_checks(trajectory, biped, res: ReplayResult, bounds, *, mu: floa
         m = biped.model
         lo = np.where(m.jnt_limited, m.jnt_range[:, 0], -np.inf)[[m.joint(n).id for n in names]]
         hi = np.where(m.jnt_limited, m.jnt_range[:, 1], np.inf)[[m.joint(n).id for n in names]]
-        out.append(checks.limits(t, res.qpos[sl][:, dofs], lo, hi, what="position", source=src, step=k, names=names))
+        out.append(
+            checks.limits(
+                t, res.qpos[sl][:, dofs], lo, hi, what="position", source=src, step=k, names=names
+            )
+        )
         clo = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 0], -np.inf)
         chi = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 1], np.inf)
-        out.append(checks.limits(t, res.ctrl[sl], clo, chi, what="torque", source=src, step=k,
-                                 names=list(biped.actuator_names)))
+        out.append(
+            checks.limits(
+                t,
+                res.ctrl[sl],
+                clo,
+                chi,
+                what="torque",
+                source=src,
+                step=k,
+                names=list(biped.actuator_names),
+            )
+        )
     if res.fell:
         last = bounds[-1][0] if bounds else 0
-        out.append(checks.CheckResult("completed", src, last, False, float(res.steps_completed), -1.0, 0.0,
-                                      float(res.t[-1]) if res.t.size else 0.0, "steps", res.failure))
+        out.append(
+            checks.CheckResult(
+                "completed",
+                src,
+                last,
+                False,
+                float(res.steps_completed),
+                -1.0,
+                0.0,
+                float(res.t[-1]) if res.t.size else 0.0,
+                "steps",
+                res.failure,
+            )
+        )
     for r in res.resets:
         imp = {name: np.asarray(v) for name, v in r.ground_impulses.items()}
         if not r.feasible:
-            out.append(checks.CheckResult("impulsive_unilateral", src, r.step, False, float("nan"), float("-inf"), 0.0,
-                                          r.time, "N*s", r.detail.splitlines()[0][:200]))
+            out.append(
+                checks.CheckResult(
+                    "impulsive_unilateral",
+                    src,
+                    r.step,
+                    False,
+                    float("nan"),
+                    float("-inf"),
+                    0.0,
+                    r.time,
+                    "N*s",
+                    r.detail.splitlines()[0][:200],
+                )
+            )
             continue
         out.append(checks.impulsive_unilateral(r.time, imp, source=src, step=r.step, tol=1e-9))
         out.append(checks.impulsive_friction(r.time, imp, mu=mu, source=src, step=r.step, tol=1e-9))
         # take-off: the hind contact leaves upward and carries no force in the next step
         d = dynamics.state(biped, res.qpos[0] * 0 + _qpos_at(res, r.time), r.qvel_after)
-        hind_side = [s for s in biped.all_contact_sites if s not in _landing_sites(trajectory, r.step, biped)]
-        vz = min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in hind_side) if hind_side else 0.0
+        hind_side = [
+            s for s in biped.all_contact_sites if s not in _landing_sites(trajectory, r.step, biped)
+        ]
+        vz = (
+            min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in hind_side)
+            if hind_side
+            else 0.0
+        )
         nxt = res.step == r.step + 1
         side = hind_side[0].split("_", 1)[0] if hind_side else "left"
         window = nxt & (res.t >= r.time + _SETTLE)
@@ -424,8 +550,18 @@ def _simulation_checks(trajectory, biped, res: ReplayResult, bounds, *, mu: floa
             t_next = res.t[window]
             window &= res.t <= t_next[0] + 0.8 * (t_next[-1] - t_next[0])
         later = float(np.max(res.contact_forces[side][window, 1])) if window.any() else 0.0
-        out.append(checks.takeoff(r.time, vz, source=src, step=r.step, tol=1e-9, contact=",".join(hind_side),
-                                  later_force=later, force_tol=_FORCE_TOL))
+        out.append(
+            checks.takeoff(
+                r.time,
+                vz,
+                source=src,
+                step=r.step,
+                tol=1e-9,
+                contact=",".join(hind_side),
+                later_force=later,
+                force_tol=_FORCE_TOL,
+            )
+        )
     return out
 
 

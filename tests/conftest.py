@@ -57,7 +57,9 @@ def ballistic_gait():
 
     from gaitsim.gaits import aoustin
 
-    return aoustin.generate_ballistic(L=0.45, T=0.5, arm_amplitude=float(np.radians(36.8)), mu=1.0, starts=16)
+    return aoustin.generate_ballistic(
+        L=0.45, T=0.5, arm_amplitude=float(np.radians(36.8)), mu=1.0, starts=16
+    )
 
 
 @pytest.fixture(scope="session")

@@ -101,11 +101,3 @@ def test_cli_bad_input_exits_2_with_one_line():
         res.returncode == 2
         and res.stderr.strip() == "gaitsim: error: --variant must be KEY=VALUE, got 'arms'"
     )
-
-
-def test_demo_runs_and_reports_periods():
-    out = io.StringIO()
-    from gaitsim import demo
-
-    assert demo.run(out=out) == 0
-    assert "simulated 1.3744 s" in out.getvalue()

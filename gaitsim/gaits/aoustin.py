@@ -30,7 +30,9 @@ class BallisticGait:
     report: dict[str, Any]
 
 
-def _report(step: ballistic.BallisticSolution, ds: impulsive.DoubleSupportSolution) -> dict[str, Any]:
+def _report(
+    step: ballistic.BallisticSolution, ds: impulsive.DoubleSupportSolution
+) -> dict[str, Any]:
     return {
         "W": ds.W,
         "single_support": {
@@ -41,7 +43,9 @@ def _report(step: ballistic.BallisticSolution, ds: impulsive.DoubleSupportSoluti
             "com_excursion": step.com_excursion,
             "energy_drift": step.energy_drift,
             "admissible": step.admissible,
-            "max_friction_ratio": float(np.max(np.abs(step.ground_force[:, 0]) / step.ground_force[:, 1])),
+            "max_friction_ratio": float(
+                np.max(np.abs(step.ground_force[:, 0]) / step.ground_force[:, 1])
+            ),
             "solver": step.report,
         },
         "double_support": {
@@ -51,7 +55,11 @@ def _report(step: ballistic.BallisticSolution, ds: impulsive.DoubleSupportSoluti
             "landing_velocity": ds.landing_velocity,
             "friction_ratios": {
                 name: float(abs(v[0]) / v[1]) if v[1] > 0 else float("inf")
-                for name, v in (("R1_minus", ds.impulse_R1_minus), ("R2", ds.impulse_R2), ("R2_plus", ds.impulse_R2_plus))
+                for name, v in (
+                    ("R1_minus", ds.impulse_R1_minus),
+                    ("R2", ds.impulse_R2),
+                    ("R2_plus", ds.impulse_R2_plus),
+                )
             },
             "options": ds.options,
             "solver": ds.report,
@@ -101,7 +109,9 @@ def gait_from_solutions(
         events=(event,),
         contact_forces={stance: step.ground_force, swing: zeros},
         cyclic=Cyclic(mirror=True, advance_x=step.L),
-        provenance=Provenance(generator="ballistic", parameters=parameters, costs={"W": ds.W}, solver=report),
+        provenance=Provenance(
+            generator="ballistic", parameters=parameters, costs={"W": ds.W}, solver=report
+        ),
     )
     return BallisticGait(trajectory=traj, single_support=step, double_support=ds, report=report)
 
@@ -133,7 +143,9 @@ def generate_ballistic(
     """
     t0 = time.perf_counter()
     biped = models.load_model("aoustin7", params_set=params_set)
-    step = ballistic.solve_ballistic(biped, L=L, T=T, arm_amplitude=arm_amplitude, branch=branch, warm_start=warm_start)
+    step = ballistic.solve_ballistic(
+        biped, L=L, T=T, arm_amplitude=arm_amplitude, branch=branch, warm_start=warm_start
+    )
     ds = impulsive.solve_double_support(
         biped,
         step.qpos[-1],

@@ -27,9 +27,24 @@ from gaitsim.gaits import ballistic, impulsive
 __all__ = ["COLUMNS", "optimal_amplitude", "run_curve", "sweep", "write_csv_atomic"]
 
 COLUMNS = (
-    "params_set", "L", "T", "arm_amplitude_deg", "status", "W", "admissible", "min_normal_force",
-    "min_clearance", "com_excursion", "max_friction_ratio", "impulse_friction_ratio",
-    "endpoint_residual", "residual_eqs_4_7", "starts_at_best", "starts", "wall_time", "error",
+    "params_set",
+    "L",
+    "T",
+    "arm_amplitude_deg",
+    "status",
+    "W",
+    "admissible",
+    "min_normal_force",
+    "min_clearance",
+    "com_excursion",
+    "max_friction_ratio",
+    "impulse_friction_ratio",
+    "endpoint_residual",
+    "residual_eqs_4_7",
+    "starts_at_best",
+    "starts",
+    "wall_time",
+    "error",
 )
 
 
@@ -51,29 +66,55 @@ def run_curve(
     warm = None
     for a_deg in amplitudes_deg:
         t0 = time.perf_counter()
-        row: dict[str, Any] = {"params_set": params_set, "L": L, "T": T, "arm_amplitude_deg": float(a_deg),
-                               "starts": starts}
+        row: dict[str, Any] = {
+            "params_set": params_set,
+            "L": L,
+            "T": T,
+            "arm_amplitude_deg": float(a_deg),
+            "starts": starts,
+        }
         try:
             try:
-                step = ballistic.solve_ballistic(biped, L=L, T=T, arm_amplitude=np.radians(a_deg), branch=branch,
-                                                 warm_start=warm)
+                step = ballistic.solve_ballistic(
+                    biped, L=L, T=T, arm_amplitude=np.radians(a_deg), branch=branch, warm_start=warm
+                )
             except GaitsimError:
                 if warm is None:
                     raise
-                step = ballistic.solve_ballistic(biped, L=L, T=T, arm_amplitude=np.radians(a_deg), branch=branch)
+                step = ballistic.solve_ballistic(
+                    biped, L=L, T=T, arm_amplitude=np.radians(a_deg), branch=branch
+                )
             warm = step
             ds = impulsive.solve_double_support(
-                biped, step.qpos[-1], step.qvelT, biped.mirror(step.qvel0), hind="left_tip", landing="right_tip",
-                mu=mu, approach=approach, starts=starts,
+                biped,
+                step.qpos[-1],
+                step.qvelT,
+                biped.mirror(step.qvel0),
+                hind="left_tip",
+                landing="right_tip",
+                mu=mu,
+                approach=approach,
+                starts=starts,
             )
-            ratios = [abs(v[0]) / v[1] if v[1] > 0 else np.inf
-                      for v in (ds.impulse_R1_minus, ds.impulse_R2, ds.impulse_R2_plus)]
+            ratios = [
+                abs(v[0]) / v[1] if v[1] > 0 else np.inf
+                for v in (ds.impulse_R1_minus, ds.impulse_R2, ds.impulse_R2_plus)
+            ]
             row.update(
-                status="ok", W=ds.W, admissible=step.admissible, min_normal_force=step.min_normal_force,
-                min_clearance=step.min_clearance, com_excursion=step.com_excursion,
-                max_friction_ratio=float(np.max(np.abs(step.ground_force[:, 0]) / step.ground_force[:, 1])),
-                impulse_friction_ratio=float(max(ratios)), endpoint_residual=step.residual,
-                residual_eqs_4_7=ds.residual, starts_at_best=ds.report["starts_within_1e-6_of_best"], error="",
+                status="ok",
+                W=ds.W,
+                admissible=step.admissible,
+                min_normal_force=step.min_normal_force,
+                min_clearance=step.min_clearance,
+                com_excursion=step.com_excursion,
+                max_friction_ratio=float(
+                    np.max(np.abs(step.ground_force[:, 0]) / step.ground_force[:, 1])
+                ),
+                impulse_friction_ratio=float(max(ratios)),
+                endpoint_residual=step.residual,
+                residual_eqs_4_7=ds.residual,
+                starts_at_best=ds.report["starts_within_1e-6_of_best"],
+                error="",
             )
         except GaitsimError as exc:  # record and go on
             warm = None
@@ -86,7 +127,9 @@ def run_curve(
 def optimal_amplitude(rows: Sequence[dict[str, Any]]) -> tuple[float, float, str]:
     """Returns ``(a_opt_deg, W_min, where)`` of one curve: the grid minimum refined by a parabola
     through it and its neighbours; ``where`` is ``"interior"`` or ``"boundary"``."""
-    ok = sorted((r for r in rows if r.get("status") == "ok"), key=lambda r: float(r["arm_amplitude_deg"]))
+    ok = sorted(
+        (r for r in rows if r.get("status") == "ok"), key=lambda r: float(r["arm_amplitude_deg"])
+    )
     if not ok:
         return float("nan"), float("nan"), "none"
     a = np.array([float(r["arm_amplitude_deg"]) for r in ok])
@@ -128,11 +171,15 @@ def _progress(done: int, total: int, points: int, t0: float, stream) -> None:
     eta = elapsed / done * (total - done) if done else float("nan")
     if stream.isatty():
         bar = "#" * int(30 * done / total)
-        stream.write(f"\r[{bar:<30}] {done}/{total} curves, {points} points, {elapsed:5.0f} s, ETA {eta:5.0f} s")
+        stream.write(
+            f"\r[{bar:<30}] {done}/{total} curves, {points} points, {elapsed:5.0f} s, ETA {eta:5.0f} s"
+        )
         if done == total:
             stream.write("\n")
     else:
-        stream.write(f"sweep: {done}/{total} curves, {points} points, {elapsed:.0f} s elapsed, ETA {eta:.0f} s\n")
+        stream.write(
+            f"sweep: {done}/{total} curves, {points} points, {elapsed:.0f} s elapsed, ETA {eta:.0f} s\n"
+        )
     stream.flush()
 
 

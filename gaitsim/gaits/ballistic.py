@@ -57,7 +57,9 @@ class BallisticError(GaitsimError):
 
 def _check_model(biped: Biped) -> tuple[str, str]:
     if biped.name != "aoustin7":
-        raise ModelError(f"the ballistic gait needs a point-foot biped with arms ('aoustin7'), got {biped.name!r}")
+        raise ModelError(
+            f"the ballistic gait needs a point-foot biped with arms ('aoustin7'), got {biped.name!r}"
+        )
     return "left_tip", "right_tip"
 
 
@@ -168,7 +170,9 @@ class StanceDynamics:
         out[n:] = self.accel(y[:n], y[n:])[0][2:]
         return out
 
-    def flow(self, y: np.ndarray, t0: float, t1: float, *, rtol: float = _RTOL, dense: bool = False):
+    def flow(
+        self, y: np.ndarray, t0: float, t1: float, *, rtol: float = _RTOL, dense: bool = False
+    ):
         """Integrates the reduced dynamics from ``y`` at ``t0`` to ``t1`` with DOP853."""
         sol = scipy.integrate.solve_ivp(
             self.rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=_ATOL, dense_output=dense
@@ -225,7 +229,9 @@ class BallisticSolution:
     report: dict
 
 
-def classify_branch(biped: Biped, qpos_mid: np.ndarray, qvel0: np.ndarray, qvelT: np.ndarray, *, stance: str) -> str:
+def classify_branch(
+    biped: Biped, qpos_mid: np.ndarray, qvel0: np.ndarray, qvelT: np.ndarray, *, stance: str
+) -> str:
     """Returns the branch of a solution from its mid-step pose and boundary velocities."""
     if np.max(np.abs(qvelT[2:] - qvel0[2:])) < 1e-6 * max(1.0, np.max(np.abs(qvel0))):
         return "symmetric"
@@ -234,7 +240,9 @@ def classify_branch(biped: Biped, qpos_mid: np.ndarray, qvel0: np.ndarray, qvelT
     return "knee-forward" if knee > 0 else "knee-backward"
 
 
-def _guess(branch: str, th0: np.ndarray, th_t: np.ndarray, tm: np.ndarray, idx: dict[str, int]) -> np.ndarray:
+def _guess(
+    branch: str, th0: np.ndarray, th_t: np.ndarray, tm: np.ndarray, idx: dict[str, int]
+) -> np.ndarray:
     """Initial node states (14, K+1): linear motion plus a swing-knee flexion bump per branch."""
     s = tm / tm[-1]
     y = np.zeros((2 * th0.size, tm.size))
@@ -311,7 +319,10 @@ def solve_ballistic(
     th0, th_t = q0[2:], q_t[2:]
     n = th0.size
     swing = "right" if stance == "left" else "left"
-    idx = {"hip": biped.joint_index(f"{swing}_hip") - 2, "knee": biped.joint_index(f"{swing}_knee") - 2}
+    idx = {
+        "hip": biped.joint_index(f"{swing}_hip") - 2,
+        "knee": biped.joint_index(f"{swing}_knee") - 2,
+    }
     nodes = np.linspace(0.0, T, segments + 1)
     if warm_start is not None:
         y_w = np.vstack([warm_start.qpos[:, 2:].T, warm_start.qvel[:, 2:].T])
@@ -324,7 +335,9 @@ def solve_ballistic(
     x = np.r_[guess[n:, 0], guess[:, 1:segments].T.ravel()]
 
     def states(x: np.ndarray) -> list[np.ndarray]:
-        return [np.r_[th0, x[:n]]] + [x[n + 2 * n * i : n + 2 * n * (i + 1)] for i in range(segments - 1)]
+        return [np.r_[th0, x[:n]]] + [
+            x[n + 2 * n * i : n + 2 * n * (i + 1)] for i in range(segments - 1)
+        ]
 
     def residual(x: np.ndarray, rtol: float) -> tuple[np.ndarray, list[np.ndarray]]:
         ys = states(x)
@@ -448,7 +461,9 @@ def solve_ballistic(
     chosen = classify_branch(biped, qpos[count // 2], qvel[0], qvel[-1], stance=stance)
     report.update(nfev=dyn.nfev, wall_time=time.perf_counter() - t_start, branch_found=chosen)
     if chosen != branch:
-        raise BallisticError(f"converged to the {chosen!r} branch, not {branch!r}, for L={L}, T={T}, a={arm_amplitude}")
+        raise BallisticError(
+            f"converged to the {chosen!r} branch, not {branch!r}, for L={L}, T={T}, a={arm_amplitude}"
+        )
     interior = height[1:-1]
     min_clear = float(interior.min()) if interior.size else 0.0
     min_fz = float(force[:, 1].min())

@@ -55,7 +55,9 @@ def impulse_work(impulse: np.ndarray, v_before: np.ndarray, v_after: np.ndarray)
         v_before: joint rates before, (..., n), rad/s.
         v_after: joint rates after, (..., n), rad/s.
     """
-    i, v0, v1 = np.broadcast_arrays(np.asarray(impulse, float), np.asarray(v_before, float), np.asarray(v_after, float))
+    i, v0, v1 = np.broadcast_arrays(
+        np.asarray(impulse, float), np.asarray(v_before, float), np.asarray(v_after, float)
+    )
     same = v0 * v1 >= 0
     denom = np.where(same, 1.0, np.abs(v0 - v1))
     per = np.where(same, np.abs(v0 + v1) / 2.0, (v0**2 + v1**2) / (2.0 * denom))
@@ -117,13 +119,28 @@ class _System:
     j2: np.ndarray
 
 
-def _build_system(biped: Biped, data: mujoco.MjData, hind: str, landing: str, qvel_b: np.ndarray, qvel_a: np.ndarray) -> _System:
+def _build_system(
+    biped: Biped,
+    data: mujoco.MjData,
+    hind: str,
+    landing: str,
+    qvel_b: np.ndarray,
+    qvel_a: np.ndarray,
+) -> _System:
     nv, nu = biped.nv, biped.nu
     m = dynamics.mass_matrix(biped, data)
     b = biped.actuation_matrix
     j1 = dynamics.contact_jacobian(biped, data, (hind,))
     j2 = dynamics.contact_jacobian(biped, data, (landing,))
-    sizes = [("qvel_minus", nv), ("I_minus", nu), ("R1_minus", 2), ("qvel_plus", nv), ("R2", 2), ("I_plus", nu), ("R2_plus", 2)]
+    sizes = [
+        ("qvel_minus", nv),
+        ("I_minus", nu),
+        ("R1_minus", 2),
+        ("qvel_plus", nv),
+        ("R2", 2),
+        ("I_plus", nu),
+        ("R2_plus", 2),
+    ]
     blocks, start = {}, 0
     for name, size in sizes:
         blocks[name] = slice(start, start + size)
@@ -253,11 +270,13 @@ def solve_double_support(
     dim = null.shape[1]
     lp = scipy.optimize.linprog(
         c=np.r_[np.zeros(dim), 1.0],
-        A_ub=np.vstack([
-            np.hstack([-gp, np.zeros((gp.shape[0], 1))]),
-            np.hstack([np.eye(dim), -np.ones((dim, 1))]),
-            np.hstack([-np.eye(dim), -np.ones((dim, 1))]),
-        ]),
+        A_ub=np.vstack(
+            [
+                np.hstack([-gp, np.zeros((gp.shape[0], 1))]),
+                np.hstack([np.eye(dim), -np.ones((dim, 1))]),
+                np.hstack([-np.eye(dim), -np.ones((dim, 1))]),
+            ]
+        ),
         b_ub=np.r_[gh, np.zeros(2 * dim)],
         bounds=[(None, None)] * (dim + 1),
         method="highs",
@@ -294,13 +313,17 @@ def solve_double_support(
     start_values = np.array([w for w, _ in results])
     results += polished
     if not results:
-        raise ModelError("no local solve ended feasible; the impulsive double support has no solution")
+        raise ModelError(
+            "no local solve ended feasible; the impulsive double support has no solution"
+        )
     results.sort(key=lambda item: item[0])
     best_w, best_p = results[0]
     z = z0 + null @ best_p
     im, ip = part(z, "I_minus"), part(z, "I_plus")
     v_minus, v_plus = part(z, "qvel_minus"), part(z, "qvel_plus")
-    terms = np.column_stack([impulse_work(im, vb, v_minus[dofs]), impulse_work(ip, v_plus[dofs], va)])
+    terms = np.column_stack(
+        [impulse_work(im, vb, v_minus[dofs]), impulse_work(ip, v_plus[dofs], va)]
+    )
     slack = g @ z
     return DoubleSupportSolution(
         qpos=np.asarray(qpos, float).copy(),
@@ -363,7 +386,10 @@ def pulse_work(
     qpos = solution.qpos.copy()
     qvel = solution.qvel_b.copy()
     total = 0.0
-    for impulse, site in ((solution.I_minus, solution.hind_tip), (solution.I_plus, solution.landing_tip)):
+    for impulse, site in (
+        (solution.I_minus, solution.hind_tip),
+        (solution.I_plus, solution.landing_tip),
+    ):
         torque = impulse / width
         dyn = StanceDynamics(biped, site, ctrl=torque)
         # reduced coordinates about the held tip, which stays where it is
@@ -387,5 +413,7 @@ def pulse_work(
         qpos[0] += tip0[0]
         qpos[1] += tip0[2]
         if site == solution.hind_tip:
-            qvel = dynamics.impact_map(biped, dynamics.state(biped, qpos, qvel), (solution.landing_tip,)).qvel_after
+            qvel = dynamics.impact_map(
+                biped, dynamics.state(biped, qpos, qvel), (solution.landing_tip,)
+            ).qvel_after
     return total, qvel

@@ -1,0 +1,130 @@
+"""``gaitsim bench``: every benchmark as a ratio measured in the same run on this machine.
+
+* replay throughput / raw `mujoco.mj_step` throughput on the same model (controller overhead);
+* simulated seconds per wall second of the replay;
+* wall time of one ballistic (L, T, a) solve, cold and warm-started, and of a small W(a) sweep
+  on the machine's cores (the paper gives no CPU time for it).
+
+Timings are medians over repeats; nothing here asserts a time.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from gaitsim import models
+
+__all__ = ["run"]
+
+
+def _raw_steps_per_second(model: mujoco.MjModel, qpos: np.ndarray, steps: int) -> float:
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_forward(model, data)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+    return steps / (time.perf_counter() - t0)
+
+
+def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
+    """Runs the benchmarks and returns the report (JSON data)."""
+    import replay
+    from gaitsim.gaits import aoustin, arm_swing, ballistic
+
+    biped = models.load_model("aoustin7")
+    out: dict[str, Any] = {
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "mujoco": mujoco.__version__,
+        },
+        "quick": quick,
+    }
+    # generator
+    cold, warm = [], []
+    step = None
+    for _ in range(1 if quick else repeats):
+        t0 = time.perf_counter()
+        step = ballistic.solve_ballistic(biped, L=0.45, T=0.5, arm_amplitude=np.radians(36.8))
+        cold.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        ballistic.solve_ballistic(
+            biped, L=0.45, T=0.5, arm_amplitude=np.radians(38.8), warm_start=step
+        )
+        warm.append(time.perf_counter() - t0)
+    gait = aoustin.generate_ballistic(starts=16)
+    out["generator"] = {
+        "ballistic_bvp_cold_s": statistics.median(cold),
+        "ballistic_bvp_warm_s": statistics.median(warm),
+        "ballistic_step_with_double_support_s": gait.report["wall_time"],
+        "paper_cpu_time_s": None,
+        "goal_s_per_point": 1.0,
+    }
+    amps = [30.0, 34.0, 38.0, 42.0] if quick else list(np.arange(0.0, 61.0, 4.0))
+    t0 = time.perf_counter()
+    arm_swing.sweep(
+        params_sets=["winter"], Ls=[0.45], Ts=[0.45, 0.5, 0.55], amplitudes_deg=amps, progress=None
+    )
+    sweep_s = time.perf_counter() - t0
+    out["sweep"] = {
+        "points": 3 * len(amps),
+        "workers": os.cpu_count(),
+        "wall_s": sweep_s,
+        "s_per_point": sweep_s / (3 * len(amps)),
+        "fig4_points_0_60_2": 93,
+        "fig4_extrapolated_s": sweep_s / (3 * len(amps)) * 93,
+        "goal_fig4_s": 60.0,
+    }
+    # replay versus raw stepping on the same model and state
+    steps = 2 if quick else 4
+    walls = []
+    res = None
+    for _ in range(1 if quick else repeats):
+        t0 = time.perf_counter()
+        res = replay.replay(gait.trajectory, steps=steps)
+        walls.append(time.perf_counter() - t0)
+    n_sim = res.t.size
+    replay_sps = n_sim / statistics.median(walls)
+    raw = statistics.median(
+        _raw_steps_per_second(biped.model, gait.trajectory.qpos[0], 20000) for _ in range(repeats)
+    )
+    out["replay"] = {
+        "sim_steps": int(n_sim),
+        "replay_steps_per_s": replay_sps,
+        "raw_mj_step_steps_per_s": raw,
+        "ratio_replay_over_raw": replay_sps / raw,
+        "goal_ratio_without_recording": 0.5,
+        "sim_seconds_per_wall_second": replay_sps * biped.model.opt.timestep,
+        "resets": len(res.resets),
+    }
+    return out
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """Returns the report as a text table."""
+    g, s, r = report["generator"], report["sweep"], report["replay"]
+    sweep_label = f"W(a) sweep, {s['points']} points, s per point"
+    lines = [
+        f"machine: {report['machine']['cpu_count']} cores, {report['machine']['platform']}, mujoco {report['machine']['mujoco']}",
+        f"{'benchmark':<48} {'measured':>12} {'goal':>10}",
+        f"{'ballistic BVP, cold (s)':<48} {g['ballistic_bvp_cold_s']:>12.3f} {g['goal_s_per_point']:>10.1f}",
+        f"{'ballistic BVP, warm-started (s)':<48} {g['ballistic_bvp_warm_s']:>12.3f} {g['goal_s_per_point']:>10.1f}",
+        f"{'ballistic step + optimal double support (s)':<48} {g['ballistic_step_with_double_support_s']:>12.3f} {'':>10}",
+        f"{'paper CPU time (s)':<48} {'not given':>12} {'':>10}",
+        f"{sweep_label:<48} {s['s_per_point']:>12.3f} {'':>10}",
+        f"{'Fig. 4 sweep (93 points) extrapolated (s)':<48} {s['fig4_extrapolated_s']:>12.1f} {s['goal_fig4_s']:>10.0f}",
+        f"{'replay steps/s':<48} {r['replay_steps_per_s']:>12.0f} {'':>10}",
+        f"{'raw mj_step steps/s':<48} {r['raw_mj_step_steps_per_s']:>12.0f} {'':>10}",
+        f"{'replay / raw mj_step':<48} {r['ratio_replay_over_raw']:>12.4f} {r['goal_ratio_without_recording']:>10.2f}",
+        f"{'simulated s per wall s':<48} {r['sim_seconds_per_wall_second']:>12.3f} {'':>10}",
+    ]
+    return "\n".join(lines)
