@@ -388,7 +388,7 @@ def _min_torque_split(
         c=np.r_[np.zeros(d), 1.0],
         A_ub=np.hstack([cones, -np.ones((cones.shape[0], 1))]),
         b_ub=bound,
-        bounds=[(None, None)] * d + [(None, None)],
+        bounds=[(None, None)] * d + [(-1.0, None)],  # t >= -1 N: feasibility is all we ask
         method="highs",
     )
     worst = float(lp.x[-1]) if lp.success else np.inf

@@ -38,6 +38,8 @@ class ResetRecord:
         peak_torque: largest |torque| applied during a pulse, N*m (0 for ``ideal``).
         feasible: an impulsive control satisfying the unilateral and take-off constraints exists.
         detail: why not, when infeasible.
+        hind: the contact site that takes off.
+        landing: the contact site that lands.
     """
 
     step: int
@@ -57,6 +59,8 @@ class ResetRecord:
     peak_torque: float
     feasible: bool
     detail: str = ""
+    hind: str = ""
+    landing: str = ""
 
     def to_json(self) -> dict:
         """Returns the record as JSON data."""
@@ -95,7 +99,7 @@ def apply_reset(
     mode: str,
     pulse_width: float,
     mu: float | None,
-    starts: int = 4,
+    starts: int = 2,
 ) -> ResetRecord:
     """Performs the reset on ``data`` (in place) and returns what happened.
 
@@ -121,6 +125,7 @@ def apply_reset(
             landing=landing,
             mu=mu,
             starts=starts,
+            polish=1,
         )
         i_minus, i_plus, w = ds.I_minus, ds.I_plus, ds.W
         ground = {
@@ -176,4 +181,6 @@ def apply_reset(
         peak_torque=peak,
         feasible=feasible,
         detail=detail,
+        hind=hind,
+        landing=landing,
     )

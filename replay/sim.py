@@ -91,6 +91,10 @@ class ReplayResult:
         step: step index of each sample, (N,).
         contact_forces: ground force on each foot from the contact sensors, (N, 2) (F_x, F_z).
         contact_points: world (x, z) of each contact site, (N, 2).
+        point_forces: ground force on each contact site from `mujoco.mj_contactForce`, (N, 2)
+            (F_x, F_z), N.
+        takeoffs: (step, time) at which the leaving foot's contact sensor first reads no
+            contact after each reset.
         com: centre of mass (x, z), (N, 2).
         zmp: centre of pressure (x) of each foot's contacts from the sensors, (N,) (NaN off).
         touchdowns: (step, time, reference time) of each detected touchdown.
@@ -112,6 +116,8 @@ class ReplayResult:
     step: np.ndarray
     contact_forces: dict
     contact_points: dict
+    point_forces: dict
+    takeoffs: list
     com: np.ndarray
     zmp: dict
     touchdowns: list
@@ -279,6 +285,10 @@ def replay(
         side: m.sensor_adr[m.sensor(f"{side}_foot_contact").id] for side in ("left", "right")
     }
     site_ids = {s: m.site(s).id for s in sites}
+    floor_id = m.geom("floor").id
+    geom_site = {m.geom(s).id: s for s in sites}  # each contact geom shares its site's name
+    wrench = np.zeros(6)
+    point_forces: dict[str, list] = {s: [] for s in sites}
     dt = m.opt.timestep
     rec: dict[str, list] = {k: [] for k in ("t", "qpos", "qvel", "qref", "ctrl", "step", "com")}
     forces = {side: [] for side in ("left", "right")}
@@ -319,6 +329,8 @@ def replay(
                 if data.site_xpos[site_ids[landing]][2] <= min(level, 0.0):
                     touched = True
                     break
+            if landing is None and tau >= duration - 0.5 * dt:
+                break  # no impulsive reset: the step ends on time (passive impacts are MuJoCo's)
             if tau > duration * (1 + _LATE_FRACTION):
                 if landing is not None:  # a missed touchdown ends the run
                     fell = True
@@ -348,6 +360,17 @@ def replay(
             mujoco.mj_step2(
                 m, data
             )  # constraint forces and sensors of the recorded state; integrate
+            site_f = {site: np.zeros(2) for site in sites}
+            for i in range(data.ncon):
+                con = data.contact[i]
+                geom = con.geom2 if con.geom1 == floor_id else con.geom1
+                if geom in geom_site:
+                    mujoco.mj_contactForce(m, data, i, wrench)
+                    f_world = con.frame.reshape(3, 3).T @ wrench[:3]  # force on geom2 by geom1
+                    sign = 1.0 if con.geom2 == geom else -1.0  # ground reaction on the foot
+                    site_f[geom_site[geom]] += sign * f_world[[0, 2]]
+            for site in sites:
+                point_forces[site].append(site_f[site])
             for side, adr in sensor_adr.items():
                 found = data.sensordata[adr] > 0
                 f = -data.sensordata[adr + 1 : adr + 4]  # ground reaction on the foot
@@ -362,10 +385,12 @@ def replay(
                 break
         last = len(rec["t"])
         step_bounds.append((k, first, last))
-        if fell or not touched:
-            if landing is None:
-                completed += 1
+        if fell:
             break
+        if not touched:  # a step without reset event ended on time
+            completed += 1
+            step_start = data.time
+            continue
         touchdowns.append((k, float(data.time - step_start), float(event.t - ref.t[0])))
         hind = [s for s in event.contacts if s != landing][0]
         mujoco.mj_forward(m, data)
@@ -398,6 +423,8 @@ def replay(
         step=arr["step"].astype(int),
         contact_forces=result_forces,
         contact_points={s: np.array(v).reshape(-1, 2) for s, v in points.items()},
+        point_forces={s: np.array(v).reshape(-1, 2) for s, v in point_forces.items()},
+        takeoffs=_takeoffs(arr["t"], arr["step"].astype(int), result_forces, resets),
         com=arr["com"].reshape(-1, 2),
         zmp={s: np.array(v) for s, v in zmp.items()},
         touchdowns=touchdowns,
@@ -458,6 +485,14 @@ def _simulation_checks(
         for site in stance:
             x = res.contact_points[site][sl, 0]
             out.append(checks.no_slip(t[settle], x[settle], tol=_SLIP_TOL, step=k, contact=site))
+        foot = biped.contact_sites[stance_side]
+        if len(foot) == 2 and set(stance) == set(foot):  # flat foot: Kaddar (14)
+            p = {row.symbol: row.value for row in biped.parameters}
+            ankle = _ankle_x(biped, res.qpos[sl], stance_side)
+            z = res.zmp[stance_side][sl]
+            ok = settle & np.isfinite(z)
+            out.append(checks.zmp(t[ok], z[ok], ankle[ok], heel=p["l_p"], toe=p["l_d"], source=src, step=k,
+                                  tol=1e-4))
         swing_sites = biped.contact_sites[swing_side]
         heights = np.min(np.stack([res.contact_points[s][sl, 1] for s in swing_sites]), axis=0)
         interior = (t > t[0] + _SETTLE) & (np.arange(t.size) < t.size - 1)
@@ -562,6 +597,29 @@ def _simulation_checks(
                 force_tol=_FORCE_TOL,
             )
         )
+    return out
+
+
+def _ankle_x(biped: models.Biped, qpos: np.ndarray, side: str) -> np.ndarray:
+    """World x of the ankle of one foot along ``qpos`` (N, nq), m."""
+    data = mujoco.MjData(biped.model)
+    out = np.empty(len(qpos))
+    sid = biped.model.site(f"{side}_ankle").id
+    for i, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(biped.model, data)
+        out[i] = data.site_xpos[sid][0]
+    return out
+
+
+def _takeoffs(t: np.ndarray, step: np.ndarray, forces: dict, resets: list) -> list[tuple[int, float]]:
+    """First sample after each reset at which the leaving foot carries no normal force."""
+    out = []
+    for r in resets:
+        side = r.hind.split("_", 1)[0]
+        after = np.flatnonzero((step == r.step + 1) & (forces[side][:, 1] <= 0.0)) if forces[side].size else []
+        if len(after):
+            out.append((r.step, float(t[after[0]])))
     return out
 
 

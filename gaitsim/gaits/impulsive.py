@@ -184,6 +184,7 @@ def solve_double_support(
     approach: bool = False,
     starts: int = 64,
     seed: int = 0,
+    polish: int = _POLISH,
 ) -> DoubleSupportSolution:
     """Finds the impulsive double support of least work W, eqs (4)-(10).
 
@@ -199,6 +200,7 @@ def solve_double_support(
         approach: also require the landing tip to move toward the floor before the impact.
         starts: number of local solves (the first from the least-norm feasible point).
         seed: seed of the Sobol scrambling (deterministic results).
+        polish: how many of the best local minima a derivative-free search refines.
 
     Raises:
         ModelError: bad arguments, or no feasible impulsive control exists.
@@ -301,7 +303,7 @@ def solve_double_support(
             results.append((work(res.x), res.x))
     # SLSQP can stall on the kinks of |.|: polish the best few with a derivative-free search
     polished = []
-    for w_val, p in sorted(results, key=lambda item: item[0])[:_POLISH]:
+    for w_val, p in sorted(results, key=lambda item: item[0])[:polish]:
         nm = scipy.optimize.minimize(
             lambda q: work(q) + 1e6 * np.sum(np.minimum(gp @ q + gh, 0.0) ** 2),
             p,
