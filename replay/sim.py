@@ -146,6 +146,20 @@ class ReplayResult:
         dofs = models.load_model(self.model, **self.variant).actuated_dofs
         return self.qpos_ref[:, dofs] - self.qpos[:, dofs]
 
+    def step_drift(self) -> list[dict[str, float]]:
+        """Per step, the state error at its last sample: max |qpos_ref - qpos| over the angles
+        (actuated joints and the trunk pitch) in rad, and the hip height error in m."""
+        biped = models.load_model(self.model, **self.variant)
+        angles = [i for i, n in enumerate(biped.joint_names) if n not in ("rootx", "rootz")]
+        z = biped.joint_index("rootz")
+        out = []
+        for k in np.unique(self.step):
+            last = int(np.flatnonzero(self.step == k)[-1])
+            err = self.qpos_ref[last] - self.qpos[last]
+            out.append({"step": int(k), "angle_rad": float(np.max(np.abs(err[angles]))),
+                        "hip_height_m": float(abs(err[z]))})
+        return out
+
     def report(self) -> dict[str, Any]:
         """Returns the machine-readable report (JSON data, deterministic for identical inputs)."""
         err = self.tracking_error()
@@ -174,7 +188,8 @@ class ReplayResult:
                     "rms_rad": float(np.sqrt(np.mean(err**2))) if err.size else 0.0,
                     "max_rad": float(np.max(np.abs(err))) if err.size else 0.0,
                 },
-                "touchdowns": [
+                "step_drift": self.step_drift(),
+            "touchdowns": [
                     {"step": s, "time": t, "reference_time": r, "early_s": r - t}
                     for s, t, r in self.touchdowns
                 ],
@@ -217,7 +232,8 @@ def _phase_variable(
     biped: models.Biped, ref: GaitTrajectory, clock: str
 ) -> tuple[np.ndarray | None, np.ndarray]:
     """Returns ``(row, s_ref)``: the stance angle s = row . qpos and its reference samples, or
-    ``(None, [])`` for the time clock."""
+    ``(None, [])`` for the time clock.
+    """
     if clock == "time" or len(ref.phases) != 1:
         return None, np.zeros(0)
     contacts = ref.phases[0].contacts
@@ -491,8 +507,18 @@ def _simulation_checks(
             ankle = _ankle_x(biped, res.qpos[sl], stance_side)
             z = res.zmp[stance_side][sl]
             ok = settle & np.isfinite(z)
-            out.append(checks.zmp(t[ok], z[ok], ankle[ok], heel=p["l_p"], toe=p["l_d"], source=src, step=k,
-                                  tol=1e-4))
+            out.append(
+                checks.zmp(
+                    t[ok],
+                    z[ok],
+                    ankle[ok],
+                    heel=p["l_p"],
+                    toe=p["l_d"],
+                    source=src,
+                    step=k,
+                    tol=1e-4,
+                )
+            )
         swing_sites = biped.contact_sites[swing_side]
         heights = np.min(np.stack([res.contact_points[s][sl, 1] for s in swing_sites]), axis=0)
         interior = (t > t[0] + _SETTLE) & (np.arange(t.size) < t.size - 1)
@@ -612,12 +638,18 @@ def _ankle_x(biped: models.Biped, qpos: np.ndarray, side: str) -> np.ndarray:
     return out
 
 
-def _takeoffs(t: np.ndarray, step: np.ndarray, forces: dict, resets: list) -> list[tuple[int, float]]:
+def _takeoffs(
+    t: np.ndarray, step: np.ndarray, forces: dict, resets: list
+) -> list[tuple[int, float]]:
     """First sample after each reset at which the leaving foot carries no normal force."""
     out = []
     for r in resets:
         side = r.hind.split("_", 1)[0]
-        after = np.flatnonzero((step == r.step + 1) & (forces[side][:, 1] <= 0.0)) if forces[side].size else []
+        after = (
+            np.flatnonzero((step == r.step + 1) & (forces[side][:, 1] <= 0.0))
+            if forces[side].size
+            else []
+        )
         if len(after):
             out.append((r.step, float(t[after[0]])))
     return out
