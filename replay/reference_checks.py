@@ -16,7 +16,8 @@ def check_reference(
     """Checks one step of the reference: reference contact forces (unilateral, friction), swing
     clearance by forward kinematics, the impulsive reactions and take-off of each reset event,
     and joint/torque limits. When the trajectory has no reference forces, they are recomputed
-    by contact-consistent inverse dynamics."""
+    by contact-consistent inverse dynamics.
+    """
     src = "reference"
     out: list[checks.CheckResult] = []
     t = trajectory.t

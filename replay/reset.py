@@ -79,7 +79,8 @@ def target_velocity(
     biped: Biped, data: mujoco.MjData, qvel_ref: np.ndarray, landing: str
 ) -> np.ndarray:
     """Projects the reference post-impulse velocity onto ``J_landing qvel = 0`` at the actual
-    configuration, with the least change in the metric of the mass matrix."""
+    configuration, with the least change in the metric of the mass matrix.
+    """
     m = dynamics.mass_matrix(biped, data)
     jac = dynamics.contact_jacobian(biped, data, (landing,))
     minv_jt = np.linalg.solve(m, jac.T)

@@ -60,7 +60,8 @@ def run_curve(
     starts: int = 16,
 ) -> list[dict[str, Any]]:
     """Solves one W(a) curve with continuation; a failed point records its error and the curve
-    goes on (the next point starts cold). Returns one row per amplitude (`COLUMNS`)."""
+    goes on (the next point starts cold). Returns one row per amplitude (`COLUMNS`).
+    """
     biped = models.load_model("aoustin7", params_set=params_set)
     rows = []
     warm = None
@@ -126,7 +127,8 @@ def run_curve(
 
 def optimal_amplitude(rows: Sequence[dict[str, Any]]) -> tuple[float, float, str]:
     """Returns ``(a_opt_deg, W_min, where)`` of one curve: the grid minimum refined by a parabola
-    through it and its neighbours; ``where`` is ``"interior"`` or ``"boundary"``."""
+    through it and its neighbours; ``where`` is ``"interior"`` or ``"boundary"``.
+    """
     ok = sorted(
         (r for r in rows if r.get("status") == "ok"), key=lambda r: float(r["arm_amplitude_deg"])
     )
