@@ -231,9 +231,11 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--quick", action="store_true", help="fewer repeats and a smaller sweep")
     p.set_defaults(func=_cmd_bench)
+    from gaitsim import cli_roussel
     from gaitsim.cli_commands import add_commands
 
     add_commands(sub)
+    cli_roussel.add_commands(sub)
     p = sub.add_parser("import", help="import a CSV or MATLAB .mat gait as a trajectory .npz")
     p.add_argument("file", help="a .csv or .mat file")
     p.add_argument("--model", required=True, help="model id, e.g. aoustin7")

@@ -1,0 +1,132 @@
+"""CLI of the Roussel et al. (1998) comparison: ``compare-methods`` and ``generate-roussel``.
+
+``generate`` is an existing subparser group (gaitsim/cli_commands.py), so the single-method
+generators live under their own top-level command ``generate-roussel pctc|polynomial|fourier``.
+Wire with ``cli_roussel.add_commands(sub)`` in gaitsim/cli.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import IO
+
+import numpy as np
+
+from gaitsim.errors import ModelError
+from gaitsim.gaits import roussel
+
+__all__ = ["add_commands"]
+
+
+def _problem(args: argparse.Namespace) -> roussel.Problem:
+    return roussel.Problem(step=args.S, period=args.T, knee_bend=args.knee_bend)
+
+
+def _cmd_compare(args: argparse.Namespace, out: IO[str] = sys.stdout) -> int:
+    if args.model != "roussel4":
+        raise ModelError(f"--model must be 'roussel4' for compare-methods, got {args.model!r}")
+    rows = roussel.compare_methods(
+        dynamics=args.dynamics,
+        quick=args.quick,
+        replay=not args.no_replay,
+        problem=_problem(args),
+        integrator=args.integrator,
+        log=sys.stderr,
+    )
+    print(
+        f"Table I, roussel4, {args.dynamics} dynamics (J in N^2 m^2 s, H0 in J, CPU in s)", file=out
+    )
+    print(roussel.format_table(rows), file=out)
+    if args.output:
+        roussel.write_csv(rows, args.output)
+        print(f"wrote {args.output}", file=out)
+    return 0
+
+
+def _jsonable(value: object) -> object:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.floating | np.integer | np.bool_):
+        return value.item()
+    return value
+
+
+def _cmd_generate(args: argparse.Namespace, out: IO[str] = sys.stdout) -> int:
+    traj, rep = roussel.generate(
+        args.method,
+        dynamics=args.dynamics,
+        problem=_problem(args),
+        intervals=args.N,
+        integrator=args.integrator,
+        substeps=args.substeps,
+        order=args.m,
+        harmonics=args.K,
+        maxiter=args.maxiter,
+        replay=args.replay,
+        log=out,
+    )
+    path = traj.save(args.output)
+    if args.report:
+        with open(args.report, "w") as fh:
+            json.dump(_jsonable(rep), fh, indent=1)
+    print(
+        f"J = {rep['J']:.6g} N^2 m^2 s, H0 = {rep['H0']:.4g} J, {rep['n_params']} parameters,"
+        f" CPU {rep['cpu_time']:.2f} s; wrote {path}",
+        file=out,
+    )
+    if args.replay:
+        v = rep["replay"]
+        print("physics: survives" if v["passed"] else f"physics: fails {v['failed']}", file=out)
+    return 0
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--dynamics", default="simplified", choices=["simplified", "full"])
+    p.add_argument("--S", type=float, default=0.6, help="step length, m")
+    p.add_argument("--T", type=float, default=1.0, help="single-support duration, s")
+    p.add_argument("--knee-bend", type=float, default=0.25, help="boundary knee flexion, rad")
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Adds ``compare-methods`` and ``generate-roussel`` to the ``gaitsim`` parser."""
+    p = sub.add_parser(
+        "compare-methods", help="Roussel et al. Table I: PCTC vs polynomial vs Fourier"
+    )
+    p.add_argument("--model", default="roussel4")
+    _common(p)
+    p.add_argument("--quick", action="store_true", help="small iteration limits (not converged)")
+    p.add_argument("--no-replay", action="store_true", help="skip the MuJoCo physics verdict")
+    p.add_argument(
+        "--integrator",
+        default=None,
+        choices=list(roussel.INTEGRATORS),
+        help="PCTC integrator (default: euler for simplified, rk4 for full dynamics)",
+    )
+    p.add_argument("-o", "--output", default=None, help="CSV table")
+    p.set_defaults(func=_cmd_compare)
+
+    gen = sub.add_parser("generate-roussel", help="one energy-optimal roussel4 step")
+    gsub = gen.add_subparsers(dest="method", required=True)
+    for method, text in (
+        ("pctc", "piecewise-constant torques (Problem 2)"),
+        ("polynomial", "Cartesian hip/foot polynomials through IK (Problem 3)"),
+        ("fourier", "joint Fourier series plus a linear term (Problem 4)"),
+    ):
+        q = gsub.add_parser(method, help=text)
+        _common(q)
+        q.add_argument("--N", type=int, default=10, help="PCTC intervals")
+        q.add_argument("--integrator", default="euler", choices=list(roussel.INTEGRATORS))
+        q.add_argument("--substeps", type=int, default=4, help="RK4 substeps per interval")
+        q.add_argument("--m", type=int, default=5, help="polynomial order")
+        q.add_argument("--K", type=int, default=4, help="Fourier harmonics")
+        q.add_argument("--maxiter", type=int, default=300)
+        q.add_argument("--replay", action="store_true", help="replay in MuJoCo")
+        q.add_argument("--report", default=None, help="JSON report file")
+        q.add_argument("-o", "--output", default=f"{method}.npz")
+        q.set_defaults(func=_cmd_generate)
