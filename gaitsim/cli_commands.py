@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gaitsim.errors import ModelError, TrajectoryError
+from gaitsim.atomic import atomic_path
+from gaitsim.errors import GaitsimError, ModelError, TrajectoryError
 
 __all__ = ["add_commands", "parse_range", "write_json_atomic"]
 
@@ -42,19 +41,9 @@ def parse_range(text: str, *, name: str) -> list[float]:
 
 def write_json_atomic(path: Path, data: Any) -> Path:
     """Writes JSON through a temporary file in the same folder, then renames it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=2, sort_keys=True)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    return Path(path)
 
 
 # --- generate -----------------------------------------------------------------------------------
@@ -149,15 +138,16 @@ def _cmd_sweep(args: argparse.Namespace, out) -> int:
 # --- validate -----------------------------------------------------------------------------------
 def _check_table(result, out) -> None:
     print(
-        f"{'source':<10} {'check':<22} {'step':>4} {'ok':<4} {'worst':>12} {'margin':>12} {'tol':>8} {'at s':>7}  detail",
+        f"{'source':<10} {'check':<22} {'step':>4} {'ok':<4} {'worst':>12} {'margin':>12}"
+        f" {'tol':>8} {'at s':>7}  detail",
         file=out,
     )
     for c in result.checks:
         at = f"{c.time:.3f}" if c.time is not None else "-"
         step = "-" if c.step is None else str(c.step)
         print(
-            f"{c.source:<10} {c.name:<22} {step:>4} {'yes' if c.passed else 'NO':<4} {c.worst:>12.5g}"
-            f" {c.margin:>12.5g} {c.tolerance:>8.2g} {at:>7}  {c.detail}",
+            f"{c.source:<10} {c.name:<22} {step:>4} {'yes' if c.passed else 'NO':<4}"
+            f" {c.worst:>12.5g} {c.margin:>12.5g} {c.tolerance:>8.2g} {at:>7}  {c.detail}",
             file=out,
         )
 
@@ -191,7 +181,52 @@ def _validate(trajectory, args: argparse.Namespace, out, out_dir: Path) -> int:
             file=out,
         )
     print(f"wrote {path}", file=out)
+    _write_artefacts(result, trajectory, args, out, out_dir)
     return 0 if result.passed else 1
+
+
+def _artefact_paths(args: argparse.Namespace, out_dir: Path) -> tuple[Path | None, Path | None]:
+    """Returns the recording and video paths of a run (None when opted out)."""
+    rrd = None if args.no_rrd else Path(args.rrd) if args.rrd else out_dir / "run.rrd"
+    video = None if args.no_video else Path(args.video) if args.video else out_dir / "run.mp4"
+    return rrd, video
+
+
+def _write_artefacts(result, trajectory, args: argparse.Namespace, out, out_dir: Path) -> None:
+    """Writes the Rerun recording and the video of a replay (each atomically)."""
+    import time
+
+    from mujoco import FatalError
+
+    from replay import rerun_log, video
+
+    rrd, mp4 = _artefact_paths(args, out_dir)
+    if rrd is not None:
+        t0 = time.perf_counter()
+        rerun_log.write_rrd(result, rrd, reference=trajectory)
+        print(
+            f"wrote {rrd} in {time.perf_counter() - t0:.2f} s (open it with: rerun {rrd})",
+            file=out,
+        )
+    if mp4 is not None and result.t.size == 0:
+        print(f"no video: the replay recorded no sample ({result.failure})", file=out)
+    elif mp4 is not None:
+        t0 = time.perf_counter()
+        try:
+            video.render_video(result, mp4, slowmo=args.slowmo)
+        except (FatalError, ImportError, OSError, RuntimeError) as exc:  # no OpenGL, no ffmpeg
+            where = f"; {rrd} is written" if rrd is not None else ""
+            raise GaitsimError(
+                f"video {mp4} not written: {exc}".replace("\n", " ")
+                + f"{where}; try MUJOCO_GL=egl or --no-video"
+            ) from exc
+        frames = len(video.frame_samples(result, slowmo=args.slowmo))
+        print(
+            f"wrote {mp4}: {frames} frames at 30 fps"
+            + (f", slowmo {args.slowmo:g}" if args.slowmo != 1 else "")
+            + f", rendered in {time.perf_counter() - t0:.1f} s",
+            file=out,
+        )
 
 
 def _cmd_validate(args: argparse.Namespace, out) -> int:
@@ -203,12 +238,19 @@ def _cmd_validate(args: argparse.Namespace, out) -> int:
         raise TrajectoryError(f"--pulse-width must be a finite value > 0 s, got {args.pulse_width}")
     if args.friction is not None and not (np.isfinite(args.friction) and args.friction >= 0):
         raise TrajectoryError(f"--friction must be a finite value >= 0, got {args.friction}")
+    if not (np.isfinite(args.slowmo) and args.slowmo > 0):
+        raise TrajectoryError(
+            f"--slowmo must be a finite value > 0 (2 = half speed), got {args.slowmo}"
+        )
     trajectory = GaitTrajectory.load(args.gait)
     return _validate(trajectory, args, out, Path(args.out))
 
 
 def run_demo(out) -> int:
-    """``gaitsim demo``: the optimal ballistic gait of aoustin7 at the model's friction, replayed."""
+    """``gaitsim demo``: the optimal ballistic gait of aoustin7 at the model's friction, replayed.
+
+    Writes ``runs/demo/{gait.npz, report.json, run.rrd, run.mp4}``.
+    """
     from gaitsim import dynamics, models
     from gaitsim.gaits import aoustin
 
@@ -225,14 +267,27 @@ def run_demo(out) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     gait.trajectory.save(out_dir / "gait.npz")
     print(
-        f"generated in {gait.report['wall_time']:.1f} s: W = {gait.double_support.W:.3f} J, BVP residual "
-        f"{gait.single_support.residual:.1e} rad; replaying 10 steps in MuJoCo",
+        f"generated in {gait.report['wall_time']:.1f} s: W = {gait.double_support.W:.3f} J,"
+        f" BVP residual {gait.single_support.residual:.1e} rad; replaying 10 steps in MuJoCo",
         file=out,
     )
     args = argparse.Namespace(
-        steps=10, reset="ideal", pulse_width=0.002, friction=None, clock="auto"
+        steps=10,
+        reset="ideal",
+        pulse_width=0.002,
+        friction=None,
+        clock="auto",
+        rrd=None,
+        video=None,
+        no_rrd=False,
+        no_video=False,
+        slowmo=1.0,
     )
-    return _validate(gait.trajectory, args, out, out_dir)
+    code = _validate(gait.trajectory, args, out, out_dir)
+    rrd, mp4 = _artefact_paths(args, out_dir)
+    print(f"\ninspect the run:  rerun {rrd}    (or .venv/bin/rerun {rrd})", file=out)
+    print(f"watch it:         {mp4}", file=out)
+    return code
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -281,5 +336,22 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--pulse-width", type=float, default=0.002, help="s")
     p.add_argument("--friction", type=float, default=None, help="floor friction override (mu)")
     p.add_argument("--clock", default="auto", choices=["auto", "time", "phase"])
-    p.add_argument("--out", default="runs/validate", help="output folder for report.json")
+    p.add_argument(
+        "--out",
+        default="runs/validate",
+        help="output folder for report.json, run.rrd and run.mp4",
+    )
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--rrd", metavar="PATH", help="Rerun recording to write (default: OUT/run.rrd)")
+    g.add_argument("--no-rrd", action="store_true", help="write no Rerun recording")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--video", metavar="PATH", help="video to write (default: OUT/run.mp4)")
+    g.add_argument("--no-video", action="store_true", help="render no video")
+    p.add_argument(
+        "--slowmo",
+        type=float,
+        default=1.0,
+        metavar="FACTOR",
+        help="the video plays FACTOR times slower than real time (default 1)",
+    )
     p.set_defaults(func=_cmd_validate)

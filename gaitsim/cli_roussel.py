@@ -24,7 +24,7 @@ def _problem(args: argparse.Namespace) -> roussel.Problem:
     return roussel.Problem(step=args.S, period=args.T, knee_bend=args.knee_bend)
 
 
-def _cmd_compare(args: argparse.Namespace, out: IO[str] = sys.stdout) -> int:
+def _cmd_compare(args: argparse.Namespace, out: IO[str] | None = None) -> int:
     if args.model != "roussel4":
         raise ModelError(f"--model must be 'roussel4' for compare-methods, got {args.model!r}")
     rows = roussel.compare_methods(
@@ -57,7 +57,7 @@ def _jsonable(value: object) -> object:
     return value
 
 
-def _cmd_generate(args: argparse.Namespace, out: IO[str] = sys.stdout) -> int:
+def _cmd_generate(args: argparse.Namespace, out: IO[str] | None = None) -> int:
     traj, rep = roussel.generate(
         args.method,
         dynamics=args.dynamics,

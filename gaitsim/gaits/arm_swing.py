@@ -12,7 +12,6 @@ import csv
 import io
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from gaitsim import models
+from gaitsim.atomic import atomic_path
 from gaitsim.errors import GaitsimError
 from gaitsim.gaits import ballistic, impulsive
 
@@ -154,17 +154,8 @@ def write_csv_atomic(path: str | os.PathLike[str], rows: Sequence[dict[str, Any]
     writer.writeheader()
     for row in rows:
         writer.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in row.items()})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(buf.getvalue())
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_text(buf.getvalue())
     return path
 
 

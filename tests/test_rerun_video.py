@@ -1,0 +1,382 @@
+"""Rerun recordings and offscreen videos of a replay, read back and checked against MuJoCo."""
+
+import io
+import json
+import math
+import shutil
+import subprocess
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import mediapy
+import mujoco
+import numpy as np
+import pyarrow as pa
+import pytest
+from conftest import REPO
+from rerun.chunk import RrdReader
+
+import replay
+from gaitsim import cli, dynamics, models
+from gaitsim.errors import TrajectoryError
+from replay import rerun_log, video
+from gaitsim.atomic import atomic_path
+
+F32 = 2e-5  # m or quaternion units: poses are stored as float32
+
+
+# --- reading a recording back -------------------------------------------------------------------
+def _batches(path: Path) -> dict[str, list[pa.RecordBatch]]:
+    out = defaultdict(list)
+    for chunk in RrdReader(path).stream():
+        out[chunk.entity_path].append(chunk.to_record_batch())
+    return out
+
+
+def _static(batches: list[pa.RecordBatch], component: str) -> list:
+    """The instances of a static component, e.g. ``Capsules3D:lengths``."""
+    rows = [b for b in batches if "sim_time" not in b.schema.names and component in b.schema.names]
+    assert rows, f"no static {component}"
+    return rows[-1].column(component).to_pylist()[-1]
+
+
+def _temporal(batches: list[pa.RecordBatch], component: str) -> tuple[np.ndarray, list]:
+    """(sim_time in ns, per-row instance lists) of a temporal component, in time order."""
+    times, values = [], []
+    for b in batches:
+        if "sim_time" in b.schema.names and component in b.schema.names:
+            times.append(b.column("sim_time").cast(pa.int64()).to_numpy())
+            values += b.column(component).to_pylist()
+    assert times, f"no temporal {component}"
+    t = np.concatenate(times)
+    order = np.argsort(t, kind="stable")
+    return t[order], [values[i] for i in order]
+
+
+def _ns(t) -> np.ndarray:
+    return np.round(np.asarray(t) * 1e9).astype(np.int64)
+
+
+def _rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
+    out = np.zeros(3)
+    mujoco.mju_rotVecQuat(out, np.asarray(v, float), np.asarray(q_xyzw, float)[[3, 0, 1, 2]])
+    return out
+
+
+@pytest.fixture(scope="module")
+def recording(replay_10, ballistic_gait, tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("rrd") / "run.rrd"
+    rerun_log.write_rrd(replay_10, path, reference=ballistic_gait.trajectory)
+    return path
+
+
+@pytest.fixture(scope="module")
+def batches(recording) -> dict[str, list[pa.RecordBatch]]:
+    return _batches(recording)
+
+
+# --- the recording ------------------------------------------------------------------------------
+def test_recording_holds_bodies_plots_events_and_the_layout(recording, batches, replay_10):
+    reader = RrdReader(recording)
+    assert [r.application_id for r in reader.recordings()] == ["gaitsim"]
+    assert len(reader.blueprints()) == 1  # the default layout is stored in the file
+    assert len(reader.store()) > 0  # the footer/manifest is there: the file was closed
+    biped = models.load_model(replay_10.model, **replay_10.variant)
+    m = biped.model
+    bodies = [m.body(b).name for b in range(1, m.nbody)]
+    joints = [biped.joint_names[d] for d in biped.actuated_dofs]
+    expected = {
+        *(f"/world/{b}" for b in bodies),
+        *(f"/world/reference/{b}" for b in bodies),
+        *(f"/world/{m.body(m.geom_bodyid[g]).name}/{m.geom(g).name}" for g in range(m.ngeom)
+          if m.geom_bodyid[g] and m.geom_group[g] < 3),
+        "/world/ground", "/world/com", "/world/com_path", "/world/reference/com_path",
+        "/world/grf/left", "/world/grf/right", "/world/zmp/left", "/world/zmp/right",
+        *(f"/plots/joints/{j}" for j in joints),
+        "/plots/tracking_error", "/plots/torque", "/plots/torque/reference",
+        "/plots/force/left", "/plots/force/right", "/plots/friction/left", "/plots/friction/right",
+        "/plots/zmp/left", "/plots/com",
+        "/plots/checks/simulation/tracking", "/plots/checks/reference/impulsive_friction",
+        "/events", "/report",
+    }  # fmt: skip
+    assert expected <= set(batches), sorted(expected - set(batches))
+    assert "/world/support/left" not in batches  # point feet: no support interval
+
+
+def test_body_poses_match_mj_kinematics(batches, replay_10):
+    m = models.load_model(replay_10.model, **replay_10.variant).model
+    d = mujoco.MjData(m)
+    samples = [0, 1, 777, replay_10.t.size // 2, replay_10.t.size - 1]
+    for b in range(1, m.nbody):
+        path = f"/world/{m.body(b).name}"
+        t, pos = _temporal(batches[path], "Transform3D:translation")
+        _, quat = _temporal(batches[path], "Transform3D:quaternion")
+        np.testing.assert_array_equal(t, _ns(replay_10.t))
+        for i in samples:
+            d.qpos[:] = replay_10.qpos[i]
+            mujoco.mj_kinematics(m, d)
+            np.testing.assert_allclose(pos[i][0], d.xpos[b], atol=F32)
+            np.testing.assert_allclose(quat[i][0], d.xquat[b][[1, 2, 3, 0]], atol=F32)  # xyzw
+
+
+def test_capsules_span_the_mujoco_geoms(batches, replay_10):
+    """Rerun capsules run from (0,0,0) to (0,0,L): their ends must be MuJoCo's capsule ends."""
+    m = models.load_model(replay_10.model, **replay_10.variant).model
+    d = mujoco.MjData(m)
+    i = 1234
+    d.qpos[:] = replay_10.qpos[i]
+    mujoco.mj_kinematics(m, d)
+    checked = 0
+    for g in range(m.ngeom):
+        if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_CAPSULE:
+            continue
+        body = m.body(m.geom_bodyid[g]).name
+        geom = batches[f"/world/{body}/{m.geom(g).name}"]
+        length = _static(geom, "Capsules3D:lengths")[0]
+        start = np.array(_static(geom, "Capsules3D:translations")[0])
+        q = np.array(_static(geom, "Capsules3D:quaternions")[0])
+        _, pos = _temporal(batches[f"/world/{body}"], "Transform3D:translation")
+        _, quat = _temporal(batches[f"/world/{body}"], "Transform3D:quaternion")
+        p, r = np.array(pos[i][0]), np.array(quat[i][0])
+        ends = [p + _rotate(r, start + _rotate(q, [0, 0, s])) for s in (0.0, length)]
+        axis = d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g, 1]
+        np.testing.assert_allclose(ends[0], d.geom_xpos[g] - axis, atol=1e-5)
+        np.testing.assert_allclose(ends[1], d.geom_xpos[g] + axis, atol=1e-5)
+        assert _static(geom, "Capsules3D:radii")[0] == pytest.approx(m.geom_size[g, 0])
+        checked += 1
+    assert checked == 7
+
+
+def test_ground_reactions_and_friction_usage(batches, replay_10):
+    mu = dynamics.floor_friction(models.load_model(replay_10.model))
+    f = replay_10.contact_forces["left"]
+    t, vectors = _temporal(batches["/world/grf/left"], "Arrows3D:vectors")
+    assert t.size == replay_10.t.size
+    stance = np.flatnonzero(f[:, 1] > 100)
+    off = np.flatnonzero(np.linalg.norm(f, axis=1) == 0)
+    assert stance.size and off.size
+    for i in stance[::500]:
+        np.testing.assert_allclose(vectors[i][0], [f[i, 0] * 1e-3, 0, f[i, 1] * 1e-3], atol=1e-6)
+    assert all(vectors[i] == [] for i in off[::100])  # swing foot: the arrow is cleared
+    _, usage = _temporal(batches["/plots/friction/left"], "Scalars:scalars")
+    for i in stance[::500]:
+        assert usage[i][0] == pytest.approx(abs(f[i, 0]) / (mu * f[i, 1]))
+        assert usage[i][1] == 1.0
+    assert all(math.isnan(usage[i][0]) for i in off[::100])
+
+
+def test_joint_plots_and_check_margins(batches, replay_10):
+    biped = models.load_model(replay_10.model)
+    d = biped.actuated_dofs[1]
+    _, q = _temporal(batches[f"/plots/joints/{biped.joint_names[d]}"], "Scalars:scalars")
+    np.testing.assert_allclose(
+        np.array(q), np.stack([replay_10.qpos[:, d], replay_10.qpos_ref[:, d]], 1)
+    )
+    t, margins = _temporal(batches["/plots/checks/simulation/tracking"], "Scalars:scalars")
+    tracking = [c for c in replay_10.checks if c.name == "tracking"]
+    assert [row[0] for row in margins] == pytest.approx([c.margin for c in tracking])
+    assert [row[1] for row in margins] == pytest.approx([-c.tolerance for c in tracking])
+    ends = [replay_10.t[replay_10.step == c.step][-1] for c in tracking]
+    np.testing.assert_array_equal(t, _ns(ends))  # at the end of each step
+
+
+def test_events_log_touchdowns_resets_and_the_verdict(batches, replay_10):
+    t, text = _temporal(batches["/events"], "TextLog:text")
+    _, level = _temporal(batches["/events"], "TextLog:level")
+    text = [r[0] for r in text]
+    touchdowns = [s for s in text if "touchdown" in s]
+    resets = [(ti, s) for ti, s in zip(t, text, strict=True) if "impulsive reset" in s]
+    assert len(touchdowns) == len(replay_10.touchdowns) == 10
+    assert len(resets) == len(replay_10.resets)
+    np.testing.assert_allclose(
+        [ti for ti, _ in resets], _ns([r.time for r in replay_10.resets]), atol=1
+    )
+    assert text[-1].startswith("PASSED: 10/10 steps") and "ERROR" not in {r[0] for r in level}
+    assert any("planned single_support on left_tip" in s for s in text)  # from the reference
+
+
+def test_a_footed_run_that_falls(tmp_path):
+    """kaddar9 (heel + toe): box feet, the support interval and the failure are recorded."""
+    from gait_examples import kaddar9_gait
+
+    gait = kaddar9_gait()
+    result = replay.replay(gait, steps=1)
+    assert result.fell and result.t.size >= 1
+    path = rerun_log.write_rrd(result, tmp_path / "k9.rrd", reference=gait)
+    batches = _batches(path)
+    m = models.load_model("kaddar9").model
+    foot = batches["/world/left_foot/left_foot"]
+    np.testing.assert_allclose(
+        _static(foot, "Boxes3D:half_sizes")[0], m.geom_size[m.geom("left_foot").id], atol=1e-7
+    )
+    _, strips = _temporal(batches["/world/support/left"], "LineStrips3D:strips")
+    on = np.flatnonzero(np.linalg.norm(result.contact_forces["left"], axis=1) > 0)
+    assert on.size
+    d = mujoco.MjData(m)
+    d.qpos[:] = result.qpos[on[0]]
+    mujoco.mj_kinematics(m, d)
+    heel, toe = d.site("left_heel").xpos, d.site("left_toe").xpos
+    np.testing.assert_allclose(np.array(strips[on[0]][0])[:, 0], [heel[0], toe[0]], atol=1e-5)
+    _, text = _temporal(batches["/events"], "TextLog:text")
+    assert any(r[0].startswith("run ended early: controller torques diverged") for r in text)
+
+
+def test_logging_ten_steps_takes_well_under_a_second(replay_10, ballistic_gait, tmp_path):
+    t0 = time.perf_counter()
+    rerun_log.write_rrd(replay_10, tmp_path / "run.rrd", reference=ballistic_gait.trajectory)
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 1.0, f"write_rrd of {replay_10.t.size} samples took {elapsed:.2f} s"
+
+
+def test_the_reference_must_be_the_replayed_gait(replay_10, tmp_path):
+    from gait_examples import minimal_gait
+
+    with pytest.raises(TrajectoryError, match=r"reference is a gait of 'roussel4' .* 'aoustin7'"):
+        rerun_log.write_rrd(replay_10, tmp_path / "x.rrd", reference=minimal_gait("roussel4"))
+    with pytest.raises(TrajectoryError, match="reference must be a GaitTrajectory or None"):
+        rerun_log.write_rrd(replay_10, tmp_path / "x.rrd", reference="gait.npz")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(
+    not (REPO / ".venv/bin/rerun").exists() and not shutil.which("rerun"),
+    reason="no rerun CLI",
+)
+def test_rerun_verifies_the_file(recording):
+    exe = REPO / ".venv/bin/rerun"
+    exe = str(exe) if exe.exists() else shutil.which("rerun")
+    res = subprocess.run([exe, "rrd", "verify", str(recording)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+
+
+# --- the video ----------------------------------------------------------------------------------
+def _fresh_frame(m: mujoco.MjModel, qpos: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The obvious reference: mujoco.Renderer through the track camera, shadows off."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    mujoco.mj_forward(m, d)
+    with mujoco.Renderer(m, height=height, width=width) as r:
+        r.update_scene(d, camera="track")
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        return r.render()
+
+
+def test_video_frames_match_fresh_renders(replay_10, tmp_path):
+    fps, w, h = 10, 320, 240
+    path = video.render_video(
+        replay_10, tmp_path / "run.mp4", width=w, height=h, fps=fps, overlay=False
+    )
+    frames = mediapy.read_video(path)
+    duration = replay_10.t[-1] - replay_10.t[0]
+    assert frames.shape == (math.floor(duration * fps) + 1, h, w, 3)
+    assert frames.metadata.fps == fps
+    m = models.load_model(replay_10.model).model
+    for j in (0, len(frames) // 2, len(frames) - 1):
+        i = np.flatnonzero(replay_10.t <= replay_10.t[0] + j / fps + 1e-9)[-1]
+        err = np.abs(frames[j].astype(float) - _fresh_frame(m, replay_10.qpos[i], w, h)).mean()
+        assert err < 2, f"frame {j}: mean pixel error {err:.2f}"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.mp4"]  # no temporary left
+
+
+def test_slow_motion_multiplies_the_frames(replay_10, tmp_path):
+    fps, slowmo = 4, 2.0
+    path = video.render_video(
+        replay_10, tmp_path / "slow.mp4", width=64, height=48, fps=fps, slowmo=slowmo
+    )
+    frames = mediapy.read_video(path)
+    duration = replay_10.t[-1] - replay_10.t[0]
+    assert (
+        len(frames)
+        == math.floor(duration * fps * slowmo) + 1
+        == len(video.frame_samples(replay_10, fps=fps, slowmo=slowmo))
+    )
+    assert frames.metadata.fps == fps
+
+
+def test_the_overlay_only_touches_its_corner(replay_10):
+    kw = {"width": 320, "height": 240, "fps": 1}
+    plain = next(video.render_frames(replay_10, overlay=False, **kw))
+    text = next(video.render_frames(replay_10, overlay=True, **kw))
+    np.testing.assert_array_equal(plain[120:, 160:], text[120:, 160:])
+    assert text[:20, :60].mean() < plain[:20, :60].mean()  # darkened box behind the text
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"slowmo": 0.0}, r"slowmo must be a finite value > 0"),
+        ({"fps": -1.0}, r"fps must be a finite value > 0"),
+        ({"width": 321}, r"width must be even"),
+        (
+            {"width": 2000, "height": 1000},
+            r"2000x1000 exceeds the offscreen buffer .* \(1280x960\)",
+        ),
+        ({"camera": "nope"}, r"unknown camera 'nope' .* available: \['track', 'side'\]"),
+    ],
+    ids=["slowmo", "fps", "odd", "too-big", "camera"],
+)
+def test_bad_video_options_write_nothing(replay_10, tmp_path, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        video.render_video(replay_10, tmp_path / "run.mp4", **kwargs)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_atomic_path_keeps_the_old_file_on_failure(tmp_path):
+    target = tmp_path / "run.mp4"
+    target.write_text("old")
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        assert tmp.parent == tmp_path and tmp.suffix == ".mp4" and tmp.name.startswith(".run.")
+        tmp.write_text("half")
+        raise RuntimeError("crash")
+    assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["run.mp4"]
+
+
+# --- the CLI ------------------------------------------------------------------------------------
+def test_validate_writes_the_recording_and_the_video(ballistic_gait, tmp_path):
+    gait = ballistic_gait.trajectory.save(tmp_path / "gait.npz")
+    out = io.StringIO()
+    code = cli.main(["validate", str(gait), "--steps", "1", "--out", str(tmp_path / "a")], out=out)
+    assert code == 0, out.getvalue()
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == [
+        "report.json",
+        "run.mp4",
+        "run.rrd",
+    ]
+    assert f"rerun {tmp_path / 'a' / 'run.rrd'}" in out.getvalue()
+    frames = mediapy.read_video(tmp_path / "a" / "run.mp4")
+    assert frames.shape[1:] == (480, 640, 3) and frames.metadata.fps == 30
+
+    rrd, mp4 = tmp_path / "x" / "rec.rrd", tmp_path / "y" / "clip.mp4"
+    args = ["validate", str(gait), "--steps", "1", "--out", str(tmp_path / "b"), "--rrd", str(rrd)]
+    out = io.StringIO()
+    assert cli.main([*args, "--video", str(mp4), "--slowmo", "0.5"], out=out) == 0
+    assert [p.name for p in rrd.parent.iterdir()] == ["rec.rrd"]  # no temporary left
+    assert [p.name for p in mp4.parent.iterdir()] == ["clip.mp4"]
+    assert [p.name for p in (tmp_path / "b").iterdir()] == ["report.json"]
+    assert RrdReader(rrd).blueprints() and "slowmo 0.5" in out.getvalue()
+    sim_time = json.loads((tmp_path / "b" / "report.json").read_text())["sim_time"]
+    assert len(mediapy.read_video(mp4)) == math.floor(sim_time * 30 * 0.5) + 1
+
+
+def test_validate_opt_outs_and_bad_slowmo(ballistic_gait, tmp_path, capsys):
+    gait = ballistic_gait.trajectory.save(tmp_path / "gait.npz")
+    args = ["validate", str(gait), "--steps", "1", "--out", str(tmp_path / "c")]
+    assert cli.main([*args, "--no-rrd", "--no-video"], out=io.StringIO()) == 0
+    assert [p.name for p in (tmp_path / "c").iterdir()] == ["report.json"]
+    assert cli.main([*args, "--slowmo", "0"], out=io.StringIO()) == 2
+    assert capsys.readouterr().err.strip() == (
+        "gaitsim: error: --slowmo must be a finite value > 0 (2 = half speed), got 0.0"
+    )
+
+
+@pytest.mark.slow
+def test_demo_writes_and_names_the_recording_and_the_video(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out = io.StringIO()
+    assert cli.main(["demo"], out=out) == 0, out.getvalue()
+    demo = Path("runs/demo")
+    assert {"gait.npz", "report.json", "run.rrd", "run.mp4"} == {p.name for p in demo.iterdir()}
+    assert "rerun runs/demo/run.rrd" in out.getvalue()
+    sim_time = json.loads((demo / "report.json").read_text())["sim_time"]
+    assert len(mediapy.read_video(demo / "run.mp4")) == math.floor(sim_time * 30) + 1
