@@ -114,17 +114,23 @@ def format_table(report: dict[str, Any]) -> str:
     g, s, r = report["generator"], report["sweep"], report["replay"]
     sweep_label = f"W(a) sweep, {s['points']} points, s per point"
     lines = [
-        f"machine: {report['machine']['cpu_count']} cores, {report['machine']['platform']}, mujoco {report['machine']['mujoco']}",
+        f"machine: {report['machine']['cpu_count']} cores, {report['machine']['platform']},"
+        f" mujoco {report['machine']['mujoco']}",
         f"{'benchmark':<48} {'measured':>12} {'goal':>10}",
-        f"{'ballistic BVP, cold (s)':<48} {g['ballistic_bvp_cold_s']:>12.3f} {g['goal_s_per_point']:>10.1f}",
-        f"{'ballistic BVP, warm-started (s)':<48} {g['ballistic_bvp_warm_s']:>12.3f} {g['goal_s_per_point']:>10.1f}",
-        f"{'ballistic step + optimal double support (s)':<48} {g['ballistic_step_with_double_support_s']:>12.3f} {'':>10}",
+        f"{'ballistic BVP, cold (s)':<48} {g['ballistic_bvp_cold_s']:>12.3f}"
+        f" {g['goal_s_per_point']:>10.1f}",
+        f"{'ballistic BVP, warm-started (s)':<48} {g['ballistic_bvp_warm_s']:>12.3f}"
+        f" {g['goal_s_per_point']:>10.1f}",
+        f"{'ballistic step + optimal double support (s)':<48}"
+        f" {g['ballistic_step_with_double_support_s']:>12.3f} {'':>10}",
         f"{'paper CPU time (s)':<48} {'not given':>12} {'':>10}",
         f"{sweep_label:<48} {s['s_per_point']:>12.3f} {'':>10}",
-        f"{'Fig. 4 sweep (93 points) extrapolated (s)':<48} {s['fig4_extrapolated_s']:>12.1f} {s['goal_fig4_s']:>10.0f}",
+        f"{'Fig. 4 sweep (93 points) extrapolated (s)':<48} {s['fig4_extrapolated_s']:>12.1f}"
+        f" {s['goal_fig4_s']:>10.0f}",
         f"{'replay steps/s':<48} {r['replay_steps_per_s']:>12.0f} {'':>10}",
         f"{'raw mj_step steps/s':<48} {r['raw_mj_step_steps_per_s']:>12.0f} {'':>10}",
-        f"{'replay / raw mj_step':<48} {r['ratio_replay_over_raw']:>12.4f} {r['goal_ratio_without_recording']:>10.2f}",
+        f"{'replay / raw mj_step':<48} {r['ratio_replay_over_raw']:>12.4f}"
+        f" {r['goal_ratio_without_recording']:>10.2f}",
         f"{'simulated s per wall s':<48} {r['sim_seconds_per_wall_second']:>12.3f} {'':>10}",
     ]
     return "\n".join(lines)

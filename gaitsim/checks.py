@@ -126,8 +126,10 @@ def friction_cone(
     tol: float = 0.0,
     contact: str = "",
 ) -> CheckResult:
-    """Mu F_n - |F_t| >= 0, forces (N, 2) rows (F_t, F_n), N. The detail states the friction
-    coefficient the motion requires (max |F_t| / F_n over samples with F_n > 0).
+    """Mu F_n - |F_t| >= 0, forces (N, 2) rows (F_t, F_n), N.
+
+    The detail states the friction coefficient the motion requires (max |F_t| / F_n over samples
+    with F_n > 0).
     """
     forces = np.asarray(forces, dtype=float).reshape(-1, 2)
     margin = mu * forces[:, 1] - np.abs(forces[:, 0])
@@ -215,8 +217,9 @@ def takeoff(
     later_force: float = 0.0,
     force_tol: float = 1e-6,
 ) -> CheckResult:
-    """The leaving contact moves up after the impact (v_z >= 0, m/s) and carries no force later
-    (``later_force``: max normal force on it during the following single support, N).
+    """The leaving contact moves up after the impact (v_z >= 0, m/s) and carries no force later.
+
+    ``later_force`` is the max normal force on it during the following single support, N.
     """
     res = _result("takeoff", source, step, [vz_after], [t], tol, "m/s", detail=contact)
     if later_force > force_tol:

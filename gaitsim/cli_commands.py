@@ -35,7 +35,8 @@ def parse_range(text: str, *, name: str) -> list[float]:
         return values
     except ValueError:
         raise ModelError(
-            f"{name} must be START:STOP:STEP (STOP >= START, STEP > 0) or a comma list, got {text!r}"
+            f"{name} must be START:STOP:STEP (STOP >= START, STEP > 0) or a comma list,"
+            f" got {text!r}"
         ) from None
 
 
@@ -71,7 +72,8 @@ def _cmd_generate(args: argparse.Namespace, out) -> int:
     path = gait.trajectory.save(args.output)
     ss, ds = gait.single_support, gait.double_support
     print(
-        f"ballistic step of aoustin7[{args.params}] L={args.L} m T={args.T} s a={args.arm_amplitude} deg"
+        f"ballistic step of aoustin7[{args.params}] L={args.L} m T={args.T} s"
+        f" a={args.arm_amplitude} deg"
         f" ({ss.branch})",
         file=out,
     )
@@ -83,7 +85,8 @@ def _cmd_generate(args: argparse.Namespace, out) -> int:
     print(f"  CoM vertical excursion   {ss.com_excursion * 100:.2f} cm", file=out)
     print(f"  admissible               {ss.admissible}", file=out)
     print(
-        f"  local minima at best     {ds.report['starts_within_1e-6_of_best']}/{ds.report['starts']}",
+        f"  local minima at best     {ds.report['starts_within_1e-6_of_best']}"
+        f"/{ds.report['starts']}",
         file=out,
     )
     print(f"  wall time                {gait.report['wall_time']:.2f} s", file=out)
@@ -118,7 +121,8 @@ def _cmd_sweep(args: argparse.Namespace, out) -> int:
         starts=args.starts,
     )
     print(
-        f"{'set':<8} {'L m':>5} {'T s':>5} {'a_opt deg':>9} {'W_min J':>9} {'where':<9} {'failed':>6}",
+        f"{'set':<8} {'L m':>5} {'T s':>5} {'a_opt deg':>9} {'W_min J':>9} {'where':<9}"
+        f" {'failed':>6}",
         file=out,
     )
     for s in sets:
@@ -128,7 +132,8 @@ def _cmd_sweep(args: argparse.Namespace, out) -> int:
                 a_opt, w_min, where = arm_swing.optimal_amplitude(curve)
                 failed = sum(r["status"] != "ok" for r in curve)
                 print(
-                    f"{s:<8} {L:>5.2f} {T:>5.2f} {a_opt:>9.2f} {w_min:>9.3f} {where:<9} {failed:>6d}",
+                    f"{s:<8} {L:>5.2f} {T:>5.2f} {a_opt:>9.2f} {w_min:>9.3f} {where:<9}"
+                    f" {failed:>6d}",
                     file=out,
                 )
     print(f"wrote {args.output}", file=out)

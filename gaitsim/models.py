@@ -315,7 +315,10 @@ MODELS: Mapping[str, _Entry] = MappingProxyType(
             ),
             contact_sites=_POINT_FEET,
             height=lambda p: p["l_thigh"].value + p["l_shank"].value,
-            paper="Roussel, Canudas-de-Wit & Goswami (1998), Methods for energy-optimal gait generation",
+            paper=(
+                "Roussel, Canudas-de-Wit & Goswami (1998),"
+                " Methods for energy-optimal gait generation"
+            ),
         ),
     }
 )

@@ -1,10 +1,11 @@
 """Contact-consistent computed torque (shared DESIGN.md, "Replay").
 
-Desired accelerations on the actuated joints are ``qacc_ref + K_d (qvel_ref - qvel) + K_p (qpos_ref
-- qpos)``; the full desired acceleration follows from the held contacts (``J qacc + Jdot qvel = 0``),
-and `gaitsim.dynamics.inverse_dynamics` returns the torques: in point-foot single support the
-stance angle is free (underactuated) and evolves with the dynamics; in double support the
-redundancy is resolved by least torque within the friction cones (Kaddar Appendix A).
+Desired accelerations on the actuated joints are
+``qacc_ref + K_d (qvel_ref - qvel) + K_p (qpos_ref - qpos)``; the full desired acceleration
+follows from the held contacts (``J qacc + Jdot qvel = 0``), and
+`gaitsim.dynamics.inverse_dynamics` returns the torques: in point-foot single support the stance
+angle is free (underactuated) and evolves with the dynamics; in double support the redundancy is
+resolved by least torque within the friction cones (Kaddar Appendix A).
 """
 
 from __future__ import annotations
@@ -93,9 +94,9 @@ class ComputedTorque:
         qacc_ref: np.ndarray,
         phase_row: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Virtual constraints: the actuated joints follow the reference as functions of the
-        phase variable s = phase_row . qpos (the stance angle), q_a = q_a,ref(s).
+        """Virtual constraints: the actuated joints follow the reference along the phase variable.
 
+        The phase variable is s = phase_row . qpos (the stance angle), q_a = q_a,ref(s).
         With q_a' = dq_a/ds and q_a'' from the reference samples at the current s, the desired
         q_a-dd = q_a' s-dd + q_a'' s-dot^2 + K_d (q_a' s-dot - q_a-dot) + K_p (q_a,ref - q_a)
         is linear in qacc: returns ``(C, r)`` with C = S - q_a' phase_row.

@@ -13,9 +13,11 @@ __all__ = ["check_reference"]
 def check_reference(
     trajectory: GaitTrajectory, biped: models.Biped, *, mu: float
 ) -> list[checks.CheckResult]:
-    """Checks one step of the reference: reference contact forces (unilateral, friction), swing
-    clearance by forward kinematics, the impulsive reactions and take-off of each reset event,
-    and joint/torque limits. When the trajectory has no reference forces, they are recomputed
+    """Checks one step of the reference.
+
+    Checks the reference contact forces (unilateral, friction), swing clearance by forward
+    kinematics, the impulsive reactions and take-off of each reset event, and joint/torque
+    limits. When the trajectory has no reference forces, they are recomputed
     by contact-consistent inverse dynamics.
     """
     src = "reference"

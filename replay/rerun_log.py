@@ -45,9 +45,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from gaitsim import dynamics, models
+from gaitsim.atomic import atomic_path
 from gaitsim.errors import TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
-from gaitsim.atomic import atomic_path
 from replay.sim import ReplayResult
 
 __all__ = ["STEP_TIMELINE", "TIMELINE", "default_blueprint", "log_replay", "write_rrd"]

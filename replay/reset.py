@@ -1,4 +1,7 @@
-"""Impulsive velocity resets at the actual touchdown (``ideal`` Dirac impulses or a finite ``pulse``)."""
+"""Impulsive velocity resets at the actual touchdown.
+
+The resets are ``ideal`` Dirac impulses or a finite ``pulse``.
+"""
 
 from __future__ import annotations
 
@@ -78,8 +81,10 @@ class ResetRecord:
 def target_velocity(
     biped: Biped, data: mujoco.MjData, qvel_ref: np.ndarray, landing: str
 ) -> np.ndarray:
-    """Projects the reference post-impulse velocity onto ``J_landing qvel = 0`` at the actual
-    configuration, with the least change in the metric of the mass matrix.
+    """Projects the reference post-impulse velocity onto ``J_landing qvel = 0``.
+
+    The projection is at the actual configuration, with the least change in the metric of the
+    mass matrix.
     """
     m = dynamics.mass_matrix(biped, data)
     jac = dynamics.contact_jacobian(biped, data, (landing,))

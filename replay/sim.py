@@ -147,8 +147,11 @@ class ReplayResult:
         return self.qpos_ref[:, dofs] - self.qpos[:, dofs]
 
     def step_drift(self) -> list[dict[str, float]]:
-        """Per step, the state error at its last sample: max |qpos_ref - qpos| over the angles
-        (actuated joints and the trunk pitch) in rad, and the hip height error in m."""
+        """Per step, the state error at its last sample.
+
+        The error is max |qpos_ref - qpos| over the angles (actuated joints and the trunk
+        pitch) in rad, and the hip height error in m.
+        """
         biped = models.load_model(self.model, **self.variant)
         angles = [i for i, n in enumerate(biped.joint_names) if n not in ("rootx", "rootz")]
         z = biped.joint_index("rootz")
@@ -156,8 +159,13 @@ class ReplayResult:
         for k in np.unique(self.step):
             last = int(np.flatnonzero(self.step == k)[-1])
             err = self.qpos_ref[last] - self.qpos[last]
-            out.append({"step": int(k), "angle_rad": float(np.max(np.abs(err[angles]))),
-                        "hip_height_m": float(abs(err[z]))})
+            out.append(
+                {
+                    "step": int(k),
+                    "angle_rad": float(np.max(np.abs(err[angles]))),
+                    "hip_height_m": float(abs(err[z])),
+                }
+            )
         return out
 
     def report(self) -> dict[str, Any]:
@@ -189,7 +197,7 @@ class ReplayResult:
                     "max_rad": float(np.max(np.abs(err))) if err.size else 0.0,
                 },
                 "step_drift": self.step_drift(),
-            "touchdowns": [
+                "touchdowns": [
                     {"step": s, "time": t, "reference_time": r, "early_s": r - t}
                     for s, t, r in self.touchdowns
                 ],
@@ -231,8 +239,9 @@ def _interp(ref: GaitTrajectory, tau: float) -> tuple[np.ndarray, np.ndarray, np
 def _phase_variable(
     biped: models.Biped, ref: GaitTrajectory, clock: str
 ) -> tuple[np.ndarray | None, np.ndarray]:
-    """Returns ``(row, s_ref)``: the stance angle s = row . qpos and its reference samples, or
-    ``(None, [])`` for the time clock.
+    """Returns ``(row, s_ref)``: the stance angle s = row . qpos and its reference samples.
+
+    Returns ``(None, [])`` for the time clock.
     """
     if clock == "time" or len(ref.phases) != 1:
         return None, np.zeros(0)
@@ -271,7 +280,8 @@ def replay(
 
     Args:
         trajectory: the reference (with a ``cyclic`` relabelling to chain more than one step).
-        options: `ReplayOptions`; keyword arguments override its fields (``steps=10``, ...).
+        options: `ReplayOptions`; keyword arguments override its fields.
+        **kwargs: fields of `ReplayOptions` that override ``options`` (``steps=10``, ...).
 
     Returns:
         The `ReplayResult`, with every reference and simulation check.
@@ -338,7 +348,8 @@ def replay(
                 fell = True
                 break
             if landing is not None and tau > _TOUCHDOWN_FRACTION * duration:
-                # touchdown: the landing point reaches the level of the (soft-contact sunk) stance point
+                # touchdown: the landing point reaches the level of the (soft-contact sunk)
+                # stance point
                 level = min(
                     data.site_xpos[site_ids[c]][2] for c in (phase or ref.phases[-1]).contacts
                 )
@@ -350,7 +361,10 @@ def replay(
             if tau > duration * (1 + _LATE_FRACTION):
                 if landing is not None:  # a missed touchdown ends the run
                     fell = True
-                    failure = f"missed touchdown: no contact of {landing} by {duration * (1 + _LATE_FRACTION):.3f} s"
+                    failure = (
+                        f"missed touchdown: no contact of {landing}"
+                        f" by {duration * (1 + _LATE_FRACTION):.3f} s"
+                    )
                 break
             if row is not None:  # the reference at the current stance angle
                 tau_ref = float(np.interp(row @ data.qpos, s_ref, ref.t - ref.t[0]))
@@ -360,7 +374,10 @@ def replay(
             ph = phase or ref.phase_at(ref.t[0] + min(tau_ref, duration))
             ctrl, _ = ctl(data, qr, vr, ar, ph.contacts, phase_row=row)
             if not np.all(np.isfinite(ctrl)) or np.max(np.abs(ctrl)) > _CTRL_ABSURD:
-                failure = f"controller torques diverged at t = {data.time:.4f} s (max |ctrl| {np.max(np.abs(ctrl)):.3g} N*m)"
+                failure = (
+                    f"controller torques diverged at t = {data.time:.4f} s"
+                    f" (max |ctrl| {np.max(np.abs(ctrl)):.3g} N*m)"
+                )
                 fell = True
                 break
             rec["t"].append(data.time)

@@ -368,7 +368,10 @@ def test_bad_contact_sets_raise(a7):
     d = dynamics.state(a7, np.zeros(a7.nq))
     with pytest.raises(
         ModelError,
-        match=r"unknown contact site 'left_heel' for 'aoustin7'; available: \['left_tip', 'right_tip'\]",
+        match=(
+            r"unknown contact site 'left_heel' for 'aoustin7';"
+            r" available: \['left_tip', 'right_tip'\]"
+        ),
     ):
         dynamics.contact_jacobian(a7, d, ("left_heel",))
     with pytest.raises(ModelError, match="repeated sites"):

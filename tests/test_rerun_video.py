@@ -19,9 +19,9 @@ from rerun.chunk import RrdReader
 
 import replay
 from gaitsim import cli, dynamics, models
+from gaitsim.atomic import atomic_path
 from gaitsim.errors import TrajectoryError
 from replay import rerun_log, video
-from gaitsim.atomic import atomic_path
 
 F32 = 2e-5  # m or quaternion units: poses are stored as float32
 

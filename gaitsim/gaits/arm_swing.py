@@ -59,8 +59,10 @@ def run_curve(
     approach: bool = False,
     starts: int = 16,
 ) -> list[dict[str, Any]]:
-    """Solves one W(a) curve with continuation; a failed point records its error and the curve
-    goes on (the next point starts cold). Returns one row per amplitude (`COLUMNS`).
+    """Solves one W(a) curve with continuation.
+
+    A failed point records its error and the curve goes on (the next point starts cold).
+    Returns one row per amplitude (`COLUMNS`).
     """
     biped = models.load_model("aoustin7", params_set=params_set)
     rows = []
@@ -126,8 +128,10 @@ def run_curve(
 
 
 def optimal_amplitude(rows: Sequence[dict[str, Any]]) -> tuple[float, float, str]:
-    """Returns ``(a_opt_deg, W_min, where)`` of one curve: the grid minimum refined by a parabola
-    through it and its neighbours; ``where`` is ``"interior"`` or ``"boundary"``.
+    """Returns ``(a_opt_deg, W_min, where)`` of one curve.
+
+    The grid minimum is refined by a parabola through it and its neighbours; ``where`` is
+    ``"interior"`` or ``"boundary"``.
     """
     ok = sorted(
         (r for r in rows if r.get("status") == "ok"), key=lambda r: float(r["arm_amplitude_deg"])
@@ -165,13 +169,15 @@ def _progress(done: int, total: int, points: int, t0: float, stream) -> None:
     if stream.isatty():
         bar = "#" * int(30 * done / total)
         stream.write(
-            f"\r[{bar:<30}] {done}/{total} curves, {points} points, {elapsed:5.0f} s, ETA {eta:5.0f} s"
+            f"\r[{bar:<30}] {done}/{total} curves, {points} points, {elapsed:5.0f} s,"
+            f" ETA {eta:5.0f} s"
         )
         if done == total:
             stream.write("\n")
     else:
         stream.write(
-            f"sweep: {done}/{total} curves, {points} points, {elapsed:.0f} s elapsed, ETA {eta:.0f} s\n"
+            f"sweep: {done}/{total} curves, {points} points, {elapsed:.0f} s elapsed,"
+            f" ETA {eta:.0f} s\n"
         )
     stream.flush()
 
@@ -194,10 +200,16 @@ def sweep(
     """Runs every (set, L, T) curve over the amplitudes, curves in parallel on local processes.
 
     Args:
-        params_sets, Ls, Ts, amplitudes_deg: the grid (amplitudes in degrees).
+        params_sets: the parameter sets of the grid.
+        Ls: the step lengths of the grid.
+        Ts: the step durations of the grid.
+        amplitudes_deg: the arm amplitudes of the grid, in degrees.
         out: CSV path, rewritten atomically as each curve finishes (None: no file).
         workers: processes (default: the machine's cores; 1 runs in this process).
-        branch, mu, approach, starts: as `run_curve`.
+        branch: as `run_curve`.
+        mu: as `run_curve`.
+        approach: as `run_curve`.
+        starts: as `run_curve`.
         progress: progress callback ``(done, total, points, t0, stream)``; None for silence.
         stream: where progress goes (default stderr).
 

@@ -58,7 +58,8 @@ class BallisticError(GaitsimError):
 def _check_model(biped: Biped) -> tuple[str, str]:
     if biped.name != "aoustin7":
         raise ModelError(
-            f"the ballistic gait needs a point-foot biped with arms ('aoustin7'), got {biped.name!r}"
+            "the ballistic gait needs a point-foot biped with arms ('aoustin7'),"
+            f" got {biped.name!r}"
         )
     return "left_tip", "right_tip"
 
@@ -426,7 +427,8 @@ def solve_ballistic(
     }
     if endpoint > tol:
         raise BallisticError(
-            f"endpoint residual {endpoint:.2e} rad > tol {tol:.0e} for L={L}, T={T}, a={arm_amplitude}"
+            f"endpoint residual {endpoint:.2e} rad > tol {tol:.0e}"
+            f" for L={L}, T={T}, a={arm_amplitude}"
             f" (defects {[f'{h:.1e}' for h in history]})"
         )
     # dense samples: the multiple-shooting segments (continuous to the defect level)
@@ -462,7 +464,8 @@ def solve_ballistic(
     report.update(nfev=dyn.nfev, wall_time=time.perf_counter() - t_start, branch_found=chosen)
     if chosen != branch:
         raise BallisticError(
-            f"converged to the {chosen!r} branch, not {branch!r}, for L={L}, T={T}, a={arm_amplitude}"
+            f"converged to the {chosen!r} branch, not {branch!r},"
+            f" for L={L}, T={T}, a={arm_amplitude}"
         )
     interior = height[1:-1]
     min_clear = float(interior.min()) if interior.size else 0.0

@@ -285,7 +285,8 @@ def solve_double_support(
     )
     if not lp.success:
         raise ModelError(
-            f"no impulsive double support satisfies the constraints ({', '.join(names)}): {lp.message}"
+            "no impulsive double support satisfies the constraints"
+            f" ({', '.join(names)}): {lp.message}"
         )
     p_feas = lp.x[:dim]
     scale = max(1.0, 2.0 * float(np.max(np.abs(p_feas))))
@@ -399,7 +400,7 @@ def pulse_work(
         y = np.r_[qpos[2:], qvel[2:]]
         h = width / steps
 
-        def power(yy: np.ndarray) -> float:
+        def power(yy: np.ndarray, torque: np.ndarray = torque) -> float:
             return float(np.abs(torque * yy[7:][dofs - 2]).sum())
 
         for _ in range(steps):  # RK4 on the state and Simpson on the work
