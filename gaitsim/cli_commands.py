@@ -95,31 +95,50 @@ def _cmd_generate(args: argparse.Namespace, out) -> int:
 
 
 # --- sweep --------------------------------------------------------------------------------------
+def _sweep_options(args: argparse.Namespace) -> dict[str, Any]:
+    if args.workers is not None and args.workers < 1:
+        raise ModelError(f"--workers must be >= 1, got {args.workers}")
+    return {
+        "out": args.output,
+        "executor": args.executor,
+        "workers": args.workers,
+        "address": args.address,
+        "resume": args.resume,
+    }
+
+
 def _cmd_sweep(args: argparse.Namespace, out) -> int:
+    from gaitsim import params, sweep
     from gaitsim.gaits import arm_swing
 
     sets = [s.strip() for s in args.params.split(",") if s.strip()]
-    from gaitsim import params
-
     for s in sets:
         if s not in params.AOUSTIN7_SETS:
-            raise ModelError(f"unknown params set {s!r}; available: {list(params.AOUSTIN7_SETS)}")
+            raise ModelError(
+                f"unknown params_set {s!r} for 'aoustin7'; available: {list(params.AOUSTIN7_SETS)}"
+            )
     Ls = parse_range(args.L, name="--L")
     Ts = parse_range(args.T, name="--T")
     amps = parse_range(args.arm_amplitude, name="--arm-amplitude")
-    if args.workers is not None and args.workers < 1:
-        raise ModelError(f"--workers must be >= 1, got {args.workers}")
-    rows = arm_swing.sweep(
-        params_sets=sets,
-        Ls=Ls,
-        Ts=Ts,
-        amplitudes_deg=amps,
-        out=args.output,
-        workers=args.workers,
-        mu=args.mu,
-        approach=args.approach,
-        starts=args.starts,
-    )
+    options = _sweep_options(args)
+    chains = [
+        [
+            {
+                "params_set": s,
+                "L": L,
+                "T": T,
+                "arm_amplitude_deg": a,
+                "mu": args.mu,
+                "approach": args.approach,
+                "starts": args.starts,
+            }
+            for a in amps
+        ]
+        for s in sets
+        for L in Ls
+        for T in Ts
+    ]
+    rows = sweep.run_sweep("ballistic", chains, **options)
     print(
         f"{'set':<8} {'L m':>5} {'T s':>5} {'a_opt deg':>9} {'W_min J':>9} {'where':<9}"
         f" {'failed':>6}",
@@ -136,6 +155,23 @@ def _cmd_sweep(args: argparse.Namespace, out) -> int:
                     f" {failed:>6d}",
                     file=out,
                 )
+    print(f"wrote {args.output} (points in {args.output}.points/)", file=out)
+    return 0
+
+
+def _cmd_sweep_arm_period(args: argparse.Namespace, out) -> int:
+    from gaitsim import sweep
+
+    ks = parse_range(args.k, name="--k")
+    if min(ks) < 0:
+        raise ModelError(f"--k must be >= 0 N*m/rad, got {min(ks)}")
+    rows = sweep.run_sweep("arm_period", [[{"k": k}] for k in ks], **_sweep_options(args))
+    print(f"{'k N*m/rad':>10} {'T_o sim s':>10} {'T_o eq.22 s':>12}", file=out)
+    for r in rows:
+        if r["status"] == "ok":
+            print(f"{r['k']:>10.3f} {r['period']:>10.4f} {r['formula']:>12.4f}", file=out)
+        else:
+            print(f"{r['k']:>10.3f} failed: {r['error']}", file=out)
     print(f"wrote {args.output}", file=out)
     return 0
 
@@ -295,6 +331,18 @@ def run_demo(out) -> int:
     return code
 
 
+def _executor_arguments(p: argparse.ArgumentParser, *, default_output: str) -> None:
+    p.add_argument("--executor", default="local", choices=["serial", "local", "dask"])
+    p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
+    p.add_argument(
+        "--address",
+        default="inprocess",
+        help="dask: scheduler address, 'inprocess', or slurm:CONFIG.json",
+    )
+    p.add_argument("--resume", action="store_true", help="reuse the points a previous run stored")
+    p.add_argument("-o", "--output", default=default_output)
+
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Adds ``generate``, ``sweep`` and ``validate`` to the ``gaitsim`` parser."""
     gen = sub.add_parser("generate", help="generate an optimal gait")
@@ -328,9 +376,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mu", type=float, default=None)
     p.add_argument("--approach", action="store_true")
     p.add_argument("--starts", type=int, default=16)
-    p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
-    p.add_argument("-o", "--output", default="curves.csv")
+    _executor_arguments(p, default_output="curves.csv")
     p.set_defaults(func=_cmd_sweep)
+    p = ssub.add_parser("arm-period", help="kaddar9 arm natural period versus shoulder spring k")
+    p.add_argument("--k", default="0:10:1", help="START:STOP:STEP or comma list, N*m/rad")
+    _executor_arguments(p, default_output="arm_period.csv")
+    p.set_defaults(func=_cmd_sweep_arm_period)
 
     p = sub.add_parser(
         "validate", help="replay a gait in MuJoCo and check it (exit 0 ok, 1 a check failed)"

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Mapping
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -277,7 +279,7 @@ def solve_ballistic(
     branch: str = "knee-forward",
     stance: str = "left",
     tol: float = 1e-8,
-    warm_start: BallisticSolution | None = None,
+    warm_start: BallisticSolution | Mapping[str, Any] | None = None,
     segments: int = 8,
     max_iter: int = 30,
 ) -> BallisticSolution:
@@ -299,7 +301,8 @@ def solve_ballistic(
         stance: physical stance leg.
         tol: required endpoint residual on the 7 angles, rad.
         warm_start: a neighbouring solution (continuation) whose node states seed the Newton
-            iteration instead of the shaped guess.
+            iteration instead of the shaped guess; a `BallisticSolution` or a mapping with its
+            ``t``, ``qpos``, ``qvel`` samples and ``T``.
         segments: number of shooting segments.
         max_iter: Newton iterations.
 
@@ -326,10 +329,15 @@ def solve_ballistic(
     }
     nodes = np.linspace(0.0, T, segments + 1)
     if warm_start is not None:
-        y_w = np.vstack([warm_start.qpos[:, 2:].T, warm_start.qvel[:, 2:].T])
-        s_w = warm_start.t / warm_start.t[-1]
+        get = (
+            warm_start.get if isinstance(warm_start, Mapping) else lambda k: getattr(warm_start, k)
+        )
+        w_qpos, w_qvel = np.asarray(get("qpos"), float), np.asarray(get("qvel"), float)
+        w_t, w_T = np.asarray(get("t"), float), float(get("T"))
+        y_w = np.vstack([w_qpos[:, 2:].T, w_qvel[:, 2:].T])
+        s_w = w_t / w_t[-1]
         guess = np.array([np.interp(nodes / T, s_w, row) for row in y_w])
-        guess[n:] *= warm_start.T / T  # same shape in normalised time
+        guess[n:] *= w_T / T  # same shape in normalised time
         guess[:n, 0], guess[:n, -1] = th0, th_t
     else:
         guess = _guess(branch, th0, th_t, nodes, idx)
