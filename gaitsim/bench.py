@@ -14,9 +14,11 @@ import os
 import platform
 import statistics
 import time
+from pathlib import Path
 from typing import Any
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from gaitsim import models
@@ -106,6 +108,70 @@ def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
         "sim_seconds_per_wall_second": replay_sps * biped.model.opt.timestep,
         "resets": len(res.resets),
     }
+    # sweep speed-up over serial on this machine's cores (a cheap real generator)
+    import tempfile
+
+    from gaitsim import sweep
+
+    chains = [[{"k": float(k)}] for k in range(4 if quick else 8)]
+    speed: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for executor in ("serial", "local"):
+            t0 = time.perf_counter()
+            sweep.run_sweep(
+                "arm_period",
+                chains,
+                out=Path(tmp) / f"{executor}.csv",
+                executor=executor,
+                progress=False,
+            )
+            speed[executor] = time.perf_counter() - t0
+    cores = os.cpu_count() or 1
+    out["sweep_executor"] = {
+        "points": len(chains),
+        "serial_s": speed["serial"],
+        "local_s": speed["local"],
+        "speedup": speed["serial"] / speed["local"],
+        "cores": cores,
+        "goal_speedup": 0.8 * cores,
+    }
+    # robustness copies versus raw batched stepping
+    from replay import robustness
+
+    t0 = time.perf_counter()
+    rob = robustness.robustness(gait.trajectory, steps=2, pushes=[0.0, 20.0], n=1)
+    rob_s = time.perf_counter() - t0
+    sim_steps = 2 * 2 * int(round(gait.trajectory.duration / biped.model.opt.timestep))
+    batch = mujoco.batch.Batch(biped.model, nsim=64)
+    batch.bind("qpos")[:] = gait.trajectory.qpos[0]
+    t0 = time.perf_counter()
+    for _ in range(200):
+        batch.step()
+    raw_batch = 64 * 200 / (time.perf_counter() - t0)
+    out["robustness"] = {
+        "copies": rob["copies"],
+        "wall_s": rob_s,
+        "sim_steps_per_s": sim_steps / rob_s,
+        "raw_batched_steps_per_s": raw_batch,
+        "ratio": sim_steps / rob_s / raw_batch,
+        "goal_ratio": 0.6,
+    }
+    # rendering and Rerun logging of the replay above
+    from replay import rerun_log, video
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        rerun_log.write_rrd(res, Path(tmp) / "run.rrd")
+        rrd_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        n_frames = sum(1 for _ in video.render_frames(res, fps=30))
+        render_s = time.perf_counter() - t0
+    out["outputs"] = {
+        "rerun_log_s": rrd_s,
+        "rerun_log_s_per_sim_s": rrd_s / float(res.t[-1]),
+        "render_frames": n_frames,
+        "render_fps": n_frames / render_s if render_s else 0.0,
+    }
     return out
 
 
@@ -132,5 +198,13 @@ def format_table(report: dict[str, Any]) -> str:
         f"{'replay / raw mj_step':<48} {r['ratio_replay_over_raw']:>12.4f}"
         f" {r['goal_ratio_without_recording']:>10.2f}",
         f"{'simulated s per wall s':<48} {r['sim_seconds_per_wall_second']:>12.3f} {'':>10}",
+    ]
+    e, rb, o = report["sweep_executor"], report["robustness"], report["outputs"]
+    lines += [
+        f"{'sweep speed-up, local / serial':<48} {e['speedup']:>12.2f} {e['goal_speedup']:>10.2f}",
+        f"{'robustness sim steps / raw batched steps':<48} {rb['ratio']:>12.4f}"
+        f" {rb['goal_ratio']:>10.2f}",
+        f"{'Rerun logging, s per simulated s':<48} {o['rerun_log_s_per_sim_s']:>12.4f} {'':>10}",
+        f"{'render fps, 640x480':<48} {o['render_fps']:>12.1f} {'':>10}",
     ]
     return "\n".join(lines)

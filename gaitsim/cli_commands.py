@@ -331,6 +331,49 @@ def run_demo(out) -> int:
     return code
 
 
+def _cmd_robustness(args: argparse.Namespace, out) -> int:
+    from gaitsim.trajectory import GaitTrajectory
+    from replay import robustness
+
+    if args.steps < 1:
+        raise TrajectoryError(f"--steps must be >= 1, got {args.steps}")
+    if args.n < 1:
+        raise TrajectoryError(f"--n must be >= 1, got {args.n}")
+    pushes = parse_range(args.push, name="--push")
+    trajectory = GaitTrajectory.load(args.gait)
+    report = robustness.robustness(
+        trajectory,
+        steps=args.steps,
+        pushes=pushes,
+        n=args.n,
+        push_step=args.push_step,
+        push_phase=args.push_phase,
+        mass_scale=args.mass_scale,
+        inertia_scale=args.inertia_scale,
+        friction=args.friction,
+        torque_limit=args.torque_limit,
+        qpos_noise=args.qpos_noise,
+        qvel_noise=args.qvel_noise,
+        workers=args.workers,
+    )
+    print(f"{'push N*s':>9} {'survival':>9} {'mean steps':>11}  failing checks", file=out)
+    for c in report["curve"]:
+        checks = ", ".join(f"{k} x{v}" for k, v in sorted(c["failed_checks"].items())) or "-"
+        print(
+            f"{c['push_impulse']:>9.2f} {c['survival_rate']:>9.2f}"
+            f" {c['mean_steps_survived']:>11.2f}  {checks}",
+            file=out,
+        )
+    print(
+        f"largest push survived by every copy: {report['largest_push_survived']} N*s "
+        f"({report['copies']} copies in {report['wall_time']:.1f} s)",
+        file=out,
+    )
+    json_path, png = robustness.write_report(report, Path(args.output))
+    print(f"wrote {json_path} and {png}", file=out)
+    return 0
+
+
 def _executor_arguments(p: argparse.ArgumentParser, *, default_output: str) -> None:
     p.add_argument("--executor", default="local", choices=["serial", "local", "dask"])
     p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
@@ -382,6 +425,23 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--k", default="0:10:1", help="START:STOP:STEP or comma list, N*m/rad")
     _executor_arguments(p, default_output="arm_period.csv")
     p.set_defaults(func=_cmd_sweep_arm_period)
+
+    p = sub.add_parser("robustness", help="replay perturbed copies of a gait: survival versus push")
+    p.add_argument("gait", help="gait file (.npz)")
+    p.add_argument("--steps", type=int, default=5)
+    p.add_argument("--n", type=int, default=1, help="copies per push size (noise seeds 0..n-1)")
+    p.add_argument("--push", default="0:60:20", help="push impulses, START:STOP:STEP or list, N*s")
+    p.add_argument("--push-step", type=int, default=1)
+    p.add_argument("--push-phase", type=float, default=0.5)
+    p.add_argument("--mass-scale", type=float, default=1.0)
+    p.add_argument("--inertia-scale", type=float, default=1.0)
+    p.add_argument("--friction", type=float, default=None)
+    p.add_argument("--torque-limit", type=float, default=None, help="N*m")
+    p.add_argument("--qpos-noise", type=float, default=0.0, help="rad")
+    p.add_argument("--qvel-noise", type=float, default=0.0, help="rad/s")
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("-o", "--output", default="robustness.json")
+    p.set_defaults(func=_cmd_robustness)
 
     p = sub.add_parser(
         "validate", help="replay a gait in MuJoCo and check it (exit 0 ok, 1 a check failed)"

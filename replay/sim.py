@@ -14,6 +14,7 @@ from gaitsim.errors import GaitsimError, PhysicsDivergenceError, TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
 from replay import reference_checks
 from replay.controller import ComputedTorque, Gains, default_gains
+from replay.perturb import Perturbation, apply_push, perturb_model, perturb_state
 from replay.reset import ResetRecord, apply_reset
 
 __all__ = ["ReplayOptions", "ReplayResult", "replay"]
@@ -45,6 +46,9 @@ class ReplayOptions:
             None keeps the model's.
         strict: raise `PhysicsDivergenceError` on a MuJoCo warning instead of ending the run
             as a failure.
+        perturbation: what differs between the simulated biped and the controller's model
+            (`replay.perturb.Perturbation`); None (or an identity perturbation) replays the
+            nominal model through exactly the same code path.
         clock: what indexes the reference: ``"time"`` (time since the step began),
             ``"phase"`` (the stance angle, which must be monotone over the step: the actuated
             joints become functions of the unactuated angle, Aoustin & Formal'skii's "driven
@@ -59,6 +63,7 @@ class ReplayOptions:
     friction: float | None = None
     clock: str = "auto"
     strict: bool = False
+    perturbation: Perturbation | None = None
 
     def __post_init__(self) -> None:
         if self.clock not in ("auto", "time", "phase"):
@@ -299,13 +304,26 @@ def replay(
     biped = models.load_model(trajectory.model, **trajectory.variant)
     if options.friction is not None:
         _set_friction(biped, options.friction)
-    mu = dynamics.floor_friction(biped)
+    pert = options.perturbation
+    if pert is not None and pert.is_identity():
+        pert = None
+    nominal = biped  # the controller's model
+    if pert is not None:
+        nominal = models.load_model(trajectory.model, **trajectory.variant)
+        if options.friction is not None:
+            _set_friction(nominal, options.friction)
+        perturb_model(biped, pert, controller=nominal)
+    mu = dynamics.floor_friction(nominal)
     m = biped.model
     data = mujoco.MjData(m)
     data.qpos[:] = trajectory.qpos[0]
     data.qvel[:] = trajectory.qvel[0]
     mujoco.mj_forward(m, data)
-    ctl = ComputedTorque(biped, options.gains, mu=mu)
+    if pert is not None:
+        perturb_state(biped, data, pert, stance=trajectory.phases[0].contacts)
+    cdata = data if pert is None else mujoco.MjData(nominal.model)  # controller's view
+    pushed = pert is None or pert.push_impulse == 0.0
+    ctl = ComputedTorque(nominal, options.gains, mu=mu)
     sites = biped.all_contact_sites
     sensor_adr = {
         side: m.sensor_adr[m.sensor(f"{side}_foot_contact").id] for side in ("left", "right")
@@ -341,7 +359,17 @@ def replay(
         touched = False
         row, s_ref = _phase_variable(biped, ref, options.clock)
         while True:
+            if (
+                not pushed
+                and k == pert.push_step
+                and data.time - step_start >= pert.push_phase * duration
+            ):
+                apply_push(biped, data, pert.push_impulse)
+                pushed = True
             mujoco.mj_step1(m, data)  # position and velocity stages at the current state
+            if cdata is not data:
+                cdata.qpos[:], cdata.qvel[:], cdata.time = data.qpos, data.qvel, data.time
+                mujoco.mj_forward(nominal.model, cdata)
             tau = data.time - step_start
             if data.site("hip").xpos[2] < _FALL_HEIGHT:
                 failure = f"fell: hip below {_FALL_HEIGHT} m at t = {data.time:.4f} s"
@@ -372,7 +400,7 @@ def replay(
                 tau_ref = tau
             qr, vr, ar = _interp(ref, tau_ref)
             ph = phase or ref.phase_at(ref.t[0] + min(tau_ref, duration))
-            ctrl, _ = ctl(data, qr, vr, ar, ph.contacts, phase_row=row)
+            ctrl, _ = ctl(cdata, qr, vr, ar, ph.contacts, phase_row=row)
             if not np.all(np.isfinite(ctrl)) or np.max(np.abs(ctrl)) > _CTRL_ABSURD:
                 failure = (
                     f"controller torques diverged at t = {data.time:.4f} s"

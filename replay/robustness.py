@@ -1,0 +1,181 @@
+"""Robustness of a gait in physics: many perturbed replays, survival versus perturbation size.
+
+Each copy is a full `replay.replay` of the gait on a perturbed simulated biped (the controller
+keeps the nominal model): initial-state noise, link-mass and inertia scaling, friction, actuator
+torque limits, and a horizontal push of a given impulse at a given phase. Copies run in parallel
+on local processes (`concurrent.futures`). An unperturbed copy follows exactly the code path of
+the plain replay, so its states are bit-identical to it.
+
+Note: the copies are independent replays, not one `mujoco.batch` rollout: the contact-consistent
+controller is per-simulation Python, and a vectorised re-implementation would not reproduce the
+single-run replay bit for bit.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gaitsim.atomic import atomic_path
+from gaitsim.trajectory import GaitTrajectory
+from replay.perturb import Perturbation
+from replay.sim import replay
+
+__all__ = ["robustness", "run_copy", "write_report"]
+
+
+def run_copy(
+    trajectory: GaitTrajectory, steps: int, perturbation: Perturbation, friction: float | None
+) -> dict:
+    """Replays one perturbed copy and returns its summary (JSON data)."""
+    res = replay(trajectory, steps=steps, perturbation=perturbation, friction=friction)
+    survived = (not res.fell) and res.steps_completed == steps
+    return {
+        "survived": bool(survived),
+        "steps_survived": int(res.steps_completed),
+        "failure": res.failure,
+        "failed_checks": sorted({c.name for c in res.failed_checks() if c.source == "simulation"}),
+        "perturbation": dataclasses.asdict(perturbation),
+    }
+
+
+def robustness(
+    trajectory: GaitTrajectory,
+    *,
+    steps: int = 5,
+    pushes: Sequence[float] = (0.0,),
+    n: int = 1,
+    push_step: int = 1,
+    push_phase: float = 0.5,
+    mass_scale: float = 1.0,
+    inertia_scale: float = 1.0,
+    friction: float | None = None,
+    torque_limit: float | None = None,
+    qpos_noise: float = 0.0,
+    qvel_noise: float = 0.0,
+    workers: int | None = None,
+) -> dict[str, Any]:
+    """Replays ``n`` copies per push size and reports survival.
+
+    Args:
+        trajectory: the gait (with a cyclic relabelling for several steps).
+        steps: steps each copy must complete to survive.
+        pushes: horizontal push impulses to try, N*s.
+        n: copies per push size; copy i uses noise seed i (the same seeds for every size).
+        push_step: step of the push.
+        push_phase: fraction of that step at which the push is applied.
+        mass_scale: factor on the simulated link masses.
+        inertia_scale: factor on the simulated link inertias.
+        friction: floor friction override, or None.
+        torque_limit: actuator torque limit in N*m, or None.
+        qpos_noise: initial joint-angle noise, rad.
+        qvel_noise: initial joint-rate noise, rad/s.
+        workers: processes (default: the machine's cores; 1 runs in this process).
+
+    Returns:
+        The report: per push size the survival rate, mean steps survived and the failing checks,
+        the largest push every copy survived, and the timing.
+    """
+    t0 = time.perf_counter()
+    jobs = []
+    for push in pushes:
+        for i in range(n):
+            p = Perturbation(
+                mass_scale=mass_scale,
+                inertia_scale=inertia_scale,
+                torque_limit=torque_limit,
+                qpos_noise=qpos_noise,
+                qvel_noise=qvel_noise,
+                seed=i,
+                push_impulse=float(push),
+                push_step=push_step,
+                push_phase=push_phase,
+            )
+            jobs.append((float(push), p))
+    workers = workers or os.cpu_count() or 1
+    if workers == 1:
+        outcomes = [run_copy(trajectory, steps, p, friction) for _, p in jobs]
+    else:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+            outcomes = list(
+                pool.map(
+                    run_copy,
+                    [trajectory] * len(jobs),
+                    [steps] * len(jobs),
+                    [p for _, p in jobs],
+                    [friction] * len(jobs),
+                )
+            )
+    curve = []
+    for push in pushes:
+        rows = [o for (size, _), o in zip(jobs, outcomes, strict=True) if size == float(push)]
+        failures: dict[str, int] = {}
+        for o in rows:
+            for name in o["failed_checks"]:
+                failures[name] = failures.get(name, 0) + 1
+        curve.append(
+            {
+                "push_impulse": float(push),
+                "survival_rate": float(np.mean([o["survived"] for o in rows])),
+                "mean_steps_survived": float(np.mean([o["steps_survived"] for o in rows])),
+                "failed_checks": failures,
+                "failures": sorted({o["failure"] for o in rows if o["failure"]}),
+            }
+        )
+    survived_all = [c["push_impulse"] for c in curve if c["survival_rate"] == 1.0]
+    return {
+        "steps": steps,
+        "copies_per_size": n,
+        "push_step": push_step,
+        "push_phase": push_phase,
+        "perturbation": {
+            "mass_scale": mass_scale,
+            "inertia_scale": inertia_scale,
+            "friction": friction,
+            "torque_limit": torque_limit,
+            "qpos_noise": qpos_noise,
+            "qvel_noise": qvel_noise,
+        },
+        "curve": curve,
+        "largest_push_survived": max(survived_all, key=abs) if survived_all else None,
+        "copies": len(jobs),
+        "wall_time": time.perf_counter() - t0,
+        "workers": workers,
+    }
+
+
+def write_report(report: dict[str, Any], path: str | os.PathLike[str]) -> tuple[Path, Path]:
+    """Writes the report as JSON and a survival plot (PNG) beside it, both atomically."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    png = path.with_suffix(".png")
+    fig, ax1 = plt.subplots(figsize=(6, 4))
+    x = [c["push_impulse"] for c in report["curve"]]
+    ax1.plot(x, [c["survival_rate"] for c in report["curve"]], "o-", label="survival rate")
+    ax1.set_xlabel("horizontal push on the trunk [N s]")
+    ax1.set_ylabel("survival rate")
+    ax1.set_ylim(-0.05, 1.05)
+    ax2 = ax1.twinx()
+    ax2.plot(x, [c["mean_steps_survived"] for c in report["curve"]], "s--", color="tab:orange")
+    ax2.set_ylabel("mean steps survived", color="tab:orange")
+    ax1.set_title(f"{report['copies_per_size']} copies per push, {report['steps']} steps")
+    fig.tight_layout()
+    with atomic_path(png) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path, png

@@ -1,0 +1,16 @@
+"""``gaitsim bench --quick`` produces every figure as a ratio measured in one run (slow)."""
+
+import pytest
+
+
+@pytest.mark.slow
+def test_bench_quick_reports_every_ratio():
+    from gaitsim import bench
+
+    report = bench.run(quick=True, repeats=1)
+    assert report["replay"]["ratio_replay_over_raw"] > 0
+    assert report["robustness"]["ratio"] > 0
+    assert report["sweep_executor"]["speedup"] > 0
+    assert report["outputs"]["render_fps"] > 0
+    text = bench.format_table(report)
+    assert "replay / raw mj_step" in text and "sweep speed-up" in text
