@@ -74,7 +74,7 @@ def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
     amps = [30.0, 34.0, 38.0, 42.0] if quick else list(np.arange(0.0, 61.0, 4.0))
     t0 = time.perf_counter()
     arm_swing.sweep(
-        params_sets=["winter"], Ls=[0.45], Ts=[0.45, 0.5, 0.55], amplitudes_deg=amps, progress=None
+        params_sets=["winter"], Ls=[0.45], Ts=[0.45, 0.5, 0.55], amplitudes_deg=amps, progress=False
     )
     sweep_s = time.perf_counter() - t0
     out["sweep"] = {

@@ -121,24 +121,10 @@ def _cmd_sweep(args: argparse.Namespace, out) -> int:
     Ts = parse_range(args.T, name="--T")
     amps = parse_range(args.arm_amplitude, name="--arm-amplitude")
     options = _sweep_options(args)
-    chains = [
-        [
-            {
-                "params_set": s,
-                "L": L,
-                "T": T,
-                "arm_amplitude_deg": a,
-                "mu": args.mu,
-                "approach": args.approach,
-                "starts": args.starts,
-            }
-            for a in amps
-        ]
-        for s in sets
-        for L in Ls
-        for T in Ts
-    ]
-    rows = sweep.run_sweep("ballistic", chains, **options)
+    plan = arm_swing.chains(
+        sets, Ls, Ts, amps, mu=args.mu, approach=args.approach, starts=args.starts
+    )
+    rows = sweep.run_sweep("ballistic", plan, **options)
     print(
         f"{'set':<8} {'L m':>5} {'T s':>5} {'a_opt deg':>9} {'W_min J':>9} {'where':<9}"
         f" {'failed':>6}",

@@ -1,51 +1,108 @@
-"""W versus arm amplitude (Aoustin & Formal'skii, sec. V, Figs. 4-5) as a parallel sweep.
+"""W versus arm amplitude (Aoustin & Formal'skii, sec. V, Figs. 4-5) on the sweep executor.
 
-Each curve (parameter set, L, T) is solved along increasing amplitudes with continuation: the
-ballistic solution at one amplitude warm-starts the next. Curves run in parallel on local
-processes; each finished curve is merged into the CSV, which is rewritten atomically.
+Each curve (parameter set, L, T) is one chain of `gaitsim.sweep`: its amplitudes are solved in
+increasing order with continuation (the ballistic solution at one amplitude warm-starts the
+next), a failed point records its error and the curve goes on cold.
 """
 
 from __future__ import annotations
 
-import concurrent.futures
-import csv
-import io
 import os
-import sys
-import time
-from collections.abc import Callable, Sequence
+import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gaitsim import models
-from gaitsim.atomic import atomic_path
-from gaitsim.errors import GaitsimError
-from gaitsim.gaits import ballistic, impulsive
+from gaitsim import sweep as executor
 
-__all__ = ["COLUMNS", "optimal_amplitude", "run_curve", "sweep", "write_csv_atomic"]
+__all__ = ["chains", "optimal_amplitude", "run_curve", "sweep"]
 
-COLUMNS = (
-    "params_set",
-    "L",
-    "T",
-    "arm_amplitude_deg",
-    "status",
-    "W",
-    "admissible",
-    "min_normal_force",
-    "min_clearance",
-    "com_excursion",
-    "max_friction_ratio",
-    "impulse_friction_ratio",
-    "endpoint_residual",
-    "residual_eqs_4_7",
-    "starts_at_best",
-    "starts",
-    "wall_time",
-    "error",
-)
+
+def chains(
+    params_sets: Sequence[str],
+    Ls: Sequence[float],
+    Ts: Sequence[float],
+    amplitudes_deg: Sequence[float],
+    *,
+    branch: str = "knee-forward",
+    mu: float | None = None,
+    approach: bool = False,
+    starts: int = 16,
+) -> list[list[dict[str, Any]]]:
+    """Returns one chain of point parameters per (set, L, T) curve, amplitudes in order."""
+    return [
+        [
+            {
+                "params_set": s,
+                "L": float(L),
+                "T": float(T),
+                "arm_amplitude_deg": float(a),
+                "branch": branch,
+                "mu": mu,
+                "approach": bool(approach),
+                "starts": int(starts),
+            }
+            for a in amplitudes_deg
+        ]
+        for s in params_sets
+        for L in Ls
+        for T in Ts
+    ]
+
+
+def sweep(
+    *,
+    params_sets: Sequence[str],
+    Ls: Sequence[float],
+    Ts: Sequence[float],
+    amplitudes_deg: Sequence[float],
+    out: str | os.PathLike[str] | None = None,
+    executor_name: str = "local",
+    workers: int | None = None,
+    branch: str = "knee-forward",
+    mu: float | None = None,
+    approach: bool = False,
+    starts: int = 16,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Runs every (set, L, T) curve over the amplitudes with `gaitsim.sweep.run_sweep`.
+
+    Args:
+        params_sets: aoustin7 parameter sets.
+        Ls: half-step lengths, m.
+        Ts: single-support durations, s.
+        amplitudes_deg: arm amplitudes a = q6(0), deg.
+        out: the CSV (its points go to ``OUT.points/``); None uses a temporary folder.
+        executor_name: ``serial``, ``local`` or ``dask`` (in-process cluster).
+        workers: processes for ``local``; 1 means ``serial``.
+        branch: ballistic branch.
+        mu: friction cone on the impulsive reactions, or None.
+        approach: require the landing tip to approach the floor.
+        starts: local solves of the W minimisation per point.
+        progress: print progress.
+
+    Returns:
+        One row per point (parameters, status, W, admissibility, margins, timing).
+    """
+    plan = chains(
+        params_sets, Ls, Ts, amplitudes_deg, branch=branch, mu=mu, approach=approach, starts=starts
+    )
+    name = "serial" if workers == 1 else executor_name
+    if out is not None:
+        return executor.run_sweep(
+            "ballistic", plan, out=out, executor=name, workers=workers, progress=progress
+        )
+    with tempfile.TemporaryDirectory() as tmp:
+        return executor.run_sweep(
+            "ballistic",
+            plan,
+            out=Path(tmp) / "curves.csv",
+            executor=name,
+            workers=workers,
+            progress=progress,
+        )
 
 
 def run_curve(
@@ -59,72 +116,19 @@ def run_curve(
     approach: bool = False,
     starts: int = 16,
 ) -> list[dict[str, Any]]:
-    """Solves one W(a) curve with continuation.
-
-    A failed point records its error and the curve goes on (the next point starts cold).
-    Returns one row per amplitude (`COLUMNS`).
-    """
-    biped = models.load_model("aoustin7", params_set=params_set)
-    rows = []
-    warm = None
-    for a_deg in amplitudes_deg:
-        t0 = time.perf_counter()
-        row: dict[str, Any] = {
-            "params_set": params_set,
-            "L": L,
-            "T": T,
-            "arm_amplitude_deg": float(a_deg),
-            "starts": starts,
-        }
-        try:
-            try:
-                step = ballistic.solve_ballistic(
-                    biped, L=L, T=T, arm_amplitude=np.radians(a_deg), branch=branch, warm_start=warm
-                )
-            except GaitsimError:
-                if warm is None:
-                    raise
-                step = ballistic.solve_ballistic(
-                    biped, L=L, T=T, arm_amplitude=np.radians(a_deg), branch=branch
-                )
-            warm = step
-            ds = impulsive.solve_double_support(
-                biped,
-                step.qpos[-1],
-                step.qvelT,
-                biped.mirror(step.qvel0),
-                hind="left_tip",
-                landing="right_tip",
-                mu=mu,
-                approach=approach,
-                starts=starts,
-            )
-            ratios = [
-                abs(v[0]) / v[1] if v[1] > 0 else np.inf
-                for v in (ds.impulse_R1_minus, ds.impulse_R2, ds.impulse_R2_plus)
-            ]
-            row.update(
-                status="ok",
-                W=ds.W,
-                admissible=step.admissible,
-                min_normal_force=step.min_normal_force,
-                min_clearance=step.min_clearance,
-                com_excursion=step.com_excursion,
-                max_friction_ratio=float(
-                    np.max(np.abs(step.ground_force[:, 0]) / step.ground_force[:, 1])
-                ),
-                impulse_friction_ratio=float(max(ratios)),
-                endpoint_residual=step.residual,
-                residual_eqs_4_7=ds.residual,
-                starts_at_best=ds.report["starts_within_1e-6_of_best"],
-                error="",
-            )
-        except GaitsimError as exc:  # record and go on
-            warm = None
-            row.update(status="failed", error=str(exc).splitlines()[0][:300])
-        row["wall_time"] = time.perf_counter() - t0
-        rows.append(row)
-    return rows
+    """Solves one W(a) curve in this process, with continuation; one row per amplitude."""
+    return sweep(
+        params_sets=[params_set],
+        Ls=[L],
+        Ts=[T],
+        amplitudes_deg=amplitudes_deg,
+        workers=1,
+        branch=branch,
+        mu=mu,
+        approach=approach,
+        starts=starts,
+        progress=False,
+    )
 
 
 def optimal_amplitude(rows: Sequence[dict[str, Any]]) -> tuple[float, float, str]:
@@ -148,99 +152,3 @@ def optimal_amplitude(rows: Sequence[dict[str, Any]]) -> tuple[float, float, str
         return float(a[i]), float(w[i]), "interior"
     a_opt = -coef[1] / (2 * coef[0])
     return float(a_opt), float(np.polyval(coef, a_opt)), "interior"
-
-
-def write_csv_atomic(path: str | os.PathLike[str], rows: Sequence[dict[str, Any]]) -> Path:
-    """Writes rows (`COLUMNS`) to a CSV through a temporary file renamed into place."""
-    path = Path(path)
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=COLUMNS, extrasaction="ignore")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in row.items()})
-    with atomic_path(path) as tmp:
-        tmp.write_text(buf.getvalue())
-    return path
-
-
-def _progress(done: int, total: int, points: int, t0: float, stream) -> None:
-    elapsed = time.perf_counter() - t0
-    eta = elapsed / done * (total - done) if done else float("nan")
-    if stream.isatty():
-        bar = "#" * int(30 * done / total)
-        stream.write(
-            f"\r[{bar:<30}] {done}/{total} curves, {points} points, {elapsed:5.0f} s,"
-            f" ETA {eta:5.0f} s"
-        )
-        if done == total:
-            stream.write("\n")
-    else:
-        stream.write(
-            f"sweep: {done}/{total} curves, {points} points, {elapsed:.0f} s elapsed,"
-            f" ETA {eta:.0f} s\n"
-        )
-    stream.flush()
-
-
-def sweep(
-    *,
-    params_sets: Sequence[str],
-    Ls: Sequence[float],
-    Ts: Sequence[float],
-    amplitudes_deg: Sequence[float],
-    out: str | os.PathLike[str] | None = None,
-    workers: int | None = None,
-    branch: str = "knee-forward",
-    mu: float | None = None,
-    approach: bool = False,
-    starts: int = 16,
-    progress: Callable[[int, int, int, float, Any], None] | None = _progress,
-    stream=None,
-) -> list[dict[str, Any]]:
-    """Runs every (set, L, T) curve over the amplitudes, curves in parallel on local processes.
-
-    Args:
-        params_sets: the parameter sets of the grid.
-        Ls: the step lengths of the grid.
-        Ts: the step durations of the grid.
-        amplitudes_deg: the arm amplitudes of the grid, in degrees.
-        out: CSV path, rewritten atomically as each curve finishes (None: no file).
-        workers: processes (default: the machine's cores; 1 runs in this process).
-        branch: as `run_curve`.
-        mu: as `run_curve`.
-        approach: as `run_curve`.
-        starts: as `run_curve`.
-        progress: progress callback ``(done, total, points, t0, stream)``; None for silence.
-        stream: where progress goes (default stderr).
-
-    Returns:
-        All rows, sorted by (set, L, T, amplitude).
-    """
-    stream = stream or sys.stderr
-    curves = [(s, float(L), float(T)) for s in params_sets for L in Ls for T in Ts]
-    amps = [float(a) for a in amplitudes_deg]
-    workers = workers or os.cpu_count() or 1
-    rows: list[dict[str, Any]] = []
-    t0 = time.perf_counter()
-
-    def key(r: dict[str, Any]) -> tuple:
-        return (r["params_set"], r["L"], r["T"], r["arm_amplitude_deg"])
-
-    def finish(new_rows: list[dict[str, Any]], done: int) -> None:
-        rows.extend(new_rows)
-        rows.sort(key=key)
-        if out is not None:
-            write_csv_atomic(out, rows)
-        if progress is not None:
-            progress(done, len(curves), len(rows), t0, stream)
-
-    kwargs = {"branch": branch, "mu": mu, "approach": approach, "starts": starts}
-    if workers == 1:
-        for i, (s, L, T) in enumerate(curves, 1):
-            finish(run_curve(s, L, T, amps, **kwargs), i)
-    else:
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(run_curve, s, L, T, amps, **kwargs) for s, L, T in curves]
-            for i, fut in enumerate(concurrent.futures.as_completed(futures), 1):
-                finish(fut.result(), i)
-    return rows
