@@ -409,18 +409,26 @@ def solve_ballistic(
     defect = float(np.max(np.abs(r)))
     # single-shooting polish of the initial velocity with the chained segment sensitivities
     w = x[:n].copy()
-    sens = _chain_sensitivity(jacobian(x), n, segments) if jac is not None else None
-    endpoint = float(np.max(np.abs(dyn.flow(np.r_[th0, w], 0.0, T).y[:n, -1] - th_t)))
+    err = dyn.flow(np.r_[th0, w], 0.0, T).y[:n, -1] - th_t
+    endpoint = float(np.max(np.abs(err)))
     polish = [endpoint]
-    for _ in range(3 if sens is not None else 0):
+    # the Broyden-updated Jacobian first; a fresh finite-difference one only if that stalls
+    sens = _chain_sensitivity(jac, n, segments) if jac is not None else None
+    fresh = False
+    for _ in range(4):
         if endpoint <= 0.01 * tol:
             break
-        err = dyn.flow(np.r_[th0, w], 0.0, T).y[:n, -1] - th_t
+        if sens is None or (len(polish) > 1 and polish[-1] >= polish[-2] and not fresh):
+            sens, fresh = _chain_sensitivity(jacobian(x), n, segments), True
         trial = w - np.linalg.solve(sens, err)
-        e_trial = float(np.max(np.abs(dyn.flow(np.r_[th0, trial], 0.0, T).y[:n, -1] - th_t)))
+        err_trial = dyn.flow(np.r_[th0, trial], 0.0, T).y[:n, -1] - th_t
+        e_trial = float(np.max(np.abs(err_trial)))
         if e_trial >= endpoint:
-            break
-        w, endpoint = trial, e_trial
+            if fresh:
+                break
+            polish.append(endpoint)  # stalled: retry once with a fresh Jacobian
+            continue
+        w, err, endpoint = trial, err_trial, e_trial
         polish.append(endpoint)
     x[:n] = w
     report: dict = {
