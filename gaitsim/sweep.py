@@ -115,6 +115,11 @@ def _store(out: Path) -> Path:
     return out.with_name(out.name + ".points")
 
 
+def _point_files(store: Path) -> list[Path]:
+    """The stored points (temporary files of an interrupted write start with a dot)."""
+    return sorted(p for p in store.glob("*.json") if not p.name.startswith("."))
+
+
 def _write_point(store: Path, record: dict[str, Any]) -> None:
     with atomic_path(store / f"{record['key']}.json") as tmp:
         tmp.write_text(json.dumps(record, sort_keys=True))
@@ -169,7 +174,7 @@ def load_rows(out: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """Reads the stored points of a sweep (the ``OUT.points`` folder) as flat rows."""
     store = _store(Path(out))
     rows = []
-    for path in sorted(store.glob("*.json")):
+    for path in _point_files(store):
         rec = json.loads(path.read_text())
         rows.append(_flat(rec))
     return rows
@@ -276,7 +281,7 @@ def run_sweep(
         raise ModelError(f"--executor must be one of {list(EXECUTORS)}, got {executor!r}")
     out = Path(out)
     store = _store(out)
-    if store.exists() and any(store.glob("*.json")) and not resume:
+    if store.exists() and _point_files(store) and not resume:
         raise ModelError(
             f"{store} holds points of an earlier sweep; pass --resume to continue it or remove it"
         )
