@@ -28,6 +28,7 @@ __all__ = [
     "impulsive_friction",
     "impulsive_unilateral",
     "limits",
+    "model_limits",
     "no_slip",
     "summarize",
     "takeoff",
@@ -286,6 +287,57 @@ def limits(
         "",
         col,
     )
+
+
+def model_limits(
+    biped: Any,
+    t: np.ndarray,
+    qpos: np.ndarray,
+    ctrl: np.ndarray,
+    *,
+    source: str,
+    step: int | None = None,
+) -> list[CheckResult]:
+    """Joint-position and torque limits of a `gaitsim.models.Biped` (Kaddar 17-18).
+
+    Args:
+        biped: the model whose ``jnt_range`` and ``actuator_ctrlrange`` bound the motion.
+        t: times, (N,).
+        qpos: positions, (N, nq).
+        ctrl: torques, (N, nu).
+        source: ``"reference"`` or ``"simulation"``.
+        step: the step judged.
+    """
+    m = biped.model
+    dofs = biped.actuated_dofs
+    names = [biped.joint_names[i] for i in dofs]
+    ids = [m.joint(n).id for n in names]
+    lo = np.where(m.jnt_limited, m.jnt_range[:, 0], -np.inf)[ids]
+    hi = np.where(m.jnt_limited, m.jnt_range[:, 1], np.inf)[ids]
+    clo = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 0], -np.inf)
+    chi = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 1], np.inf)
+    return [
+        limits(
+            t,
+            np.asarray(qpos)[:, dofs],
+            lo,
+            hi,
+            what="position",
+            source=source,
+            step=step,
+            names=names,
+        ),
+        limits(
+            t,
+            ctrl,
+            clo,
+            chi,
+            what="torque",
+            source=source,
+            step=step,
+            names=list(biped.actuator_names),
+        ),
+    ]
 
 
 def no_slip(

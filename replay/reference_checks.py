@@ -23,7 +23,6 @@ def check_reference(
     src = "reference"
     out: list[checks.CheckResult] = []
     t = trajectory.t
-    m = biped.model
     for ph in trajectory.phases:
         mask = (t >= ph.t0) & (t <= ph.t1)
         for site in ph.contacts:
@@ -80,33 +79,5 @@ def check_reference(
             out.append(
                 checks.takeoff(ev.t, vz, source=src, step=0, tol=1e-9, contact=",".join(hind))
             )
-    names = [biped.joint_names[i] for i in biped.actuated_dofs]
-    lo = np.where(m.jnt_limited, m.jnt_range[:, 0], -np.inf)[[m.joint(n).id for n in names]]
-    hi = np.where(m.jnt_limited, m.jnt_range[:, 1], np.inf)[[m.joint(n).id for n in names]]
-    out.append(
-        checks.limits(
-            t,
-            trajectory.qpos[:, biped.actuated_dofs],
-            lo,
-            hi,
-            what="position",
-            source=src,
-            step=0,
-            names=names,
-        )
-    )
-    clo = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 0], -np.inf)
-    chi = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 1], np.inf)
-    out.append(
-        checks.limits(
-            t,
-            trajectory.ctrl,
-            clo,
-            chi,
-            what="torque",
-            source=src,
-            step=0,
-            names=list(biped.actuator_names),
-        )
-    )
+    out += checks.model_limits(biped, t, trajectory.qpos, trajectory.ctrl, source=src, step=0)
     return out

@@ -581,28 +581,7 @@ def _simulation_checks(
         out.append(checks.tracking(t, err, rms_tol=_RMS_TOL, max_tol=_MAX_TOL, step=k, names=names))
         hip = res.qpos[sl][:, biped.joint_index("rootz")] + biped.model.body("trunk").pos[2]
         out.append(checks.fall(t, hip, min_height=_FALL_HEIGHT, step=k))
-        m = biped.model
-        lo = np.where(m.jnt_limited, m.jnt_range[:, 0], -np.inf)[[m.joint(n).id for n in names]]
-        hi = np.where(m.jnt_limited, m.jnt_range[:, 1], np.inf)[[m.joint(n).id for n in names]]
-        out.append(
-            checks.limits(
-                t, res.qpos[sl][:, dofs], lo, hi, what="position", source=src, step=k, names=names
-            )
-        )
-        clo = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 0], -np.inf)
-        chi = np.where(m.actuator_ctrllimited, m.actuator_ctrlrange[:, 1], np.inf)
-        out.append(
-            checks.limits(
-                t,
-                res.ctrl[sl],
-                clo,
-                chi,
-                what="torque",
-                source=src,
-                step=k,
-                names=list(biped.actuator_names),
-            )
-        )
+        out += checks.model_limits(biped, t, res.qpos[sl], res.ctrl[sl], source=src, step=k)
     if res.fell:
         last = bounds[-1][0] if bounds else 0
         out.append(
