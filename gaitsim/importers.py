@@ -400,6 +400,45 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str], dict[i
     return {name: data[:, j] for j, name in enumerate(names)}, declared, lines
 
 
+def _import_file(
+    path: str | os.PathLike[str],
+    read: Callable[[Path], tuple[dict[str, np.ndarray], dict[str, str], Callable[[int], str]]],
+    *,
+    label: str,
+    where: tuple[str, str],
+    generator: str,
+    file_format: str,
+    model: str,
+    variant: Mapping[str, Any] | None,
+    units: str | None,
+    stance: str | None,
+    phases: Sequence[Phase] | None,
+    events: Sequence[Event],
+    cyclic: Cyclic | None,
+) -> GaitTrajectory:
+    """Reads a file with ``read`` and builds its trajectory; errors read ``"<path>: <reason>"``."""
+    path = Path(path)
+    try:
+        arrays, declared, locate = read(path)
+        return _build(
+            arrays,
+            label=label,
+            locate=locate,
+            model=model,
+            variant=variant,
+            units=_declared("units", units, declared.get("units"), where[0]),
+            stance=_declared("stance", stance, declared.get("stance"), where[1]),
+            phases=phases,
+            events=events,
+            cyclic=cyclic,
+            source=path.name,
+            generator=generator,
+            file_format=file_format,
+        )
+    except TrajectoryError as exc:
+        raise TrajectoryError(f"{os.fspath(path)}: {exc}") from None
+
+
 def import_csv(
     path: str | os.PathLike[str],
     *,
@@ -429,26 +468,26 @@ def import_csv(
     Raises:
         TrajectoryError: ``"<path>: <reason>"``, one line, for any bad file or argument.
     """
-    path = Path(path)
-    try:
+
+    def read(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str], Callable[[int], str]]:
         arrays, declared, lines = _read_csv(path)
-        return _build(
-            arrays,
-            label="column",
-            locate=lambda i: f"line {lines[i]}",
-            model=model,
-            variant=variant,
-            units=_declared("units", units, declared.get("units"), "'# units:' line"),
-            stance=_declared("stance", stance, declared.get("stance"), "'# stance:' line"),
-            phases=phases,
-            events=events,
-            cyclic=cyclic,
-            source=path.name,
-            generator="import_csv",
-            file_format="csv",
-        )
-    except TrajectoryError as exc:
-        raise TrajectoryError(f"{os.fspath(path)}: {exc}") from None
+        return arrays, declared, lambda i: f"line {lines[i]}"
+
+    return _import_file(
+        path,
+        read,
+        label="column",
+        where=("'# units:' line", "'# stance:' line"),
+        generator="import_csv",
+        file_format="csv",
+        model=model,
+        variant=variant,
+        units=units,
+        stance=stance,
+        phases=phases,
+        events=events,
+        cyclic=cyclic,
+    )
 
 
 # --- MATLAB -------------------------------------------------------------------------------------
@@ -693,26 +732,26 @@ def import_mat(
     Raises:
         TrajectoryError: ``"<path>: <reason>"``, one line, for any bad file or argument.
     """
-    path = Path(path)
-    try:
+
+    def read(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str], Callable[[int], str]]:
         arrays, declared = _read_mat(path)
-        return _build(
-            arrays,
-            label="variable",
-            locate=lambda i: f"sample {i}",
-            model=model,
-            variant=variant,
-            units=_declared("units", units, declared.get("units"), "'units' variable"),
-            stance=_declared("stance", stance, declared.get("stance"), "'stance' variable"),
-            phases=phases,
-            events=events,
-            cyclic=cyclic,
-            source=path.name,
-            generator="import_mat",
-            file_format="mat",
-        )
-    except TrajectoryError as exc:
-        raise TrajectoryError(f"{os.fspath(path)}: {exc}") from None
+        return arrays, declared, lambda i: f"sample {i}"
+
+    return _import_file(
+        path,
+        read,
+        label="variable",
+        where=("'units' variable", "'stance' variable"),
+        generator="import_mat",
+        file_format="mat",
+        model=model,
+        variant=variant,
+        units=units,
+        stance=stance,
+        phases=phases,
+        events=events,
+        cyclic=cyclic,
+    )
 
 
 _IMPORTERS: Mapping[str, Callable[..., GaitTrajectory]] = {".csv": import_csv, ".mat": import_mat}

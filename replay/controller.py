@@ -82,8 +82,7 @@ class ComputedTorque:
             b = np.r_[-jdq, a_des]
         else:
             a, b = sel, a_des
-        qacc, *_ = np.linalg.lstsq(a, b, rcond=None)
-        # coordinates the equations leave free keep the reference acceleration
+        qacc, *_ = np.linalg.lstsq(a, b, rcond=None)  # minimum norm where the rows leave freedom
         return qacc
 
     def phase_task(

@@ -33,6 +33,7 @@ class ResetRecord:
         qvel_target: reference post-impulse velocity made consistent with the actual landing
             contact (least change in the kinetic-energy metric), (nv,).
         qvel_after: velocity after the reset, (nv,) (equal to the target for ``ideal``).
+        qpos_after: configuration after the reset, (nq,) (unchanged by an ``ideal`` reset).
         I_minus, I_plus: joint impulses used, (nu,), N*m*s.
         I_minus_ref, I_plus_ref: the reference impulses, (nu,).
         ground_impulses: impulsive ground reactions used, by name, (2,) N*s.
@@ -52,6 +53,7 @@ class ResetRecord:
     qvel_before: np.ndarray
     qvel_target: np.ndarray
     qvel_after: np.ndarray
+    qpos_after: np.ndarray
     I_minus: np.ndarray
     I_plus: np.ndarray
     I_minus_ref: np.ndarray
@@ -177,6 +179,7 @@ def apply_reset(
         qvel_before=qvel_before,
         qvel_target=target,
         qvel_after=np.array(data.qvel),
+        qpos_after=np.array(data.qpos),
         I_minus=np.asarray(i_minus),
         I_plus=np.asarray(i_plus),
         I_minus_ref=np.asarray(event_data.get("I_minus", np.zeros(biped.nu))),

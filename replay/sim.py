@@ -445,7 +445,7 @@ def replay(
                 fell = True
                 break
         last = len(rec["t"])
-        step_bounds.append((k, first, last))
+        step_bounds.append((k, first, last, ref.phases[0].contacts))
         if fell:
             break
         if not touched:  # a step without reset event ended on time
@@ -500,25 +500,24 @@ def replay(
         model=biped.name,
         variant=dict(biped.variant),
     )
-    results += _simulation_checks(trajectory, biped, result, step_bounds, mu=mu, dt=dt)
+    results += _simulation_checks(biped, result, step_bounds, mu=mu)
     return dataclasses.replace(result, checks=results, wall_time=time.perf_counter() - wall0)
 
 
 def _simulation_checks(
-    trajectory, biped, res: ReplayResult, bounds, *, mu: float, dt: float
+    biped: models.Biped, res: ReplayResult, bounds: list, *, mu: float
 ) -> list[checks.CheckResult]:
+    """Checks of the measured run; ``bounds`` holds (step, first, last sample, stance contacts)."""
     out: list[checks.CheckResult] = []
     src = "simulation"
     dofs = biped.actuated_dofs
     names = [biped.joint_names[d] for d in dofs]
-    for k, first, last in bounds:
+    for k, first, last, stance in bounds:
         if last <= first:
             continue
-        ref = trajectory.step(k, biped) if k else trajectory
         sl = slice(first, last)
         t = res.t[sl]
         settle = t >= t[0] + _SETTLE if k else np.ones(t.size, bool)
-        stance = ref.phases[0].contacts
         stance_side = stance[0].split("_", 1)[0]
         swing_side = "right" if stance_side == "left" else "left"
         f = res.contact_forces[stance_side][sl]
@@ -619,17 +618,11 @@ def _simulation_checks(
         out.append(checks.impulsive_unilateral(r.time, imp, source=src, step=r.step, tol=1e-9))
         out.append(checks.impulsive_friction(r.time, imp, mu=mu, source=src, step=r.step, tol=1e-9))
         # take-off: the hind contact leaves upward and carries no force in the next step
-        d = dynamics.state(biped, res.qpos[0] * 0 + _qpos_at(res, r.time), r.qvel_after)
-        hind_side = [
-            s for s in biped.all_contact_sites if s not in _landing_sites(trajectory, r.step, biped)
-        ]
-        vz = (
-            min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in hind_side)
-            if hind_side
-            else 0.0
-        )
+        d = dynamics.state(biped, r.qpos_after, r.qvel_after)
+        hind = biped.contact_sites[r.hind.split("_", 1)[0]]  # every point of the leaving foot
+        vz = min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in hind)
         nxt = res.step == r.step + 1
-        side = hind_side[0].split("_", 1)[0] if hind_side else "left"
+        side = r.hind.split("_", 1)[0]
         window = nxt & (res.t >= r.time + _SETTLE)
         if window.any():  # up to 80 % of the next step: its own touchdown is not a take-off failure
             t_next = res.t[window]
@@ -642,7 +635,7 @@ def _simulation_checks(
                 source=src,
                 step=r.step,
                 tol=1e-9,
-                contact=",".join(hind_side),
+                contact=",".join(hind),
                 later_force=later,
                 force_tol=_FORCE_TOL,
             )
@@ -677,14 +670,3 @@ def _takeoffs(
         if len(after):
             out.append((r.step, float(t[after[0]])))
     return out
-
-
-def _qpos_at(res: ReplayResult, t: float) -> np.ndarray:
-    i = int(np.clip(np.searchsorted(res.t, t), 0, res.t.size - 1))
-    return res.qpos[i]
-
-
-def _landing_sites(trajectory: GaitTrajectory, k: int, biped) -> tuple[str, ...]:
-    ref = trajectory.step(k, biped) if k else trajectory
-    ev = [e for e in ref.events if e.kind == "impulsive_reset"]
-    return (ev[0].contacts[0],) if ev else ()
