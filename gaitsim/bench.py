@@ -3,7 +3,12 @@
 * replay throughput / raw `mujoco.mj_step` throughput on the same model (controller overhead);
 * simulated seconds per wall second of the replay;
 * wall time of one ballistic (L, T, a) solve, cold and warm-started, and of a small W(a) sweep
-  on the machine's cores (the paper gives no CPU time for it).
+  on the machine's cores (the paper gives no CPU time for it);
+* batched robustness (`replay.robustness`, copies stepped in `mujoco.batch` under the vectorised
+  computed torque) sim-steps/s over raw `mujoco.batch` stepping of the same model, both on the
+  machine's cores, the raw figure measured before and after each robustness run;
+* wall time of one kaddar9 cyclic optimum at V = 1 m/s (goal 20 s) and of a speed sweep
+  warm-started from the neighbouring speed against cold starts (the paper gives no CPU time).
 
 Timings are medians over repeats; nothing here asserts a time.
 """
@@ -34,6 +39,19 @@ def _raw_steps_per_second(model: mujoco.MjModel, qpos: np.ndarray, steps: int) -
     for _ in range(steps):
         mujoco.mj_step(model, data)
     return steps / (time.perf_counter() - t0)
+
+
+def _raw_batch_steps_per_second(
+    model: mujoco.MjModel, qpos: np.ndarray, threads: int, *, nsim: int = 256, calls: int = 200
+) -> float:
+    """Sim-steps/s of a plain `mujoco.batch.Batch` of ``nsim`` copies (no controller)."""
+    batch = mujoco.batch.Batch(model, nsim=nsim, nthread=threads)
+    batch.bind("qpos")[:] = qpos
+    batch.step()
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        batch.step()
+    return nsim * calls / (time.perf_counter() - t0)
 
 
 def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
@@ -135,27 +153,42 @@ def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
         "cores": cores,
         "goal_speedup": 0.8 * cores,
     }
-    # robustness copies versus raw batched stepping
+    # robustness copies in one mujoco.batch run versus raw batched stepping of the same model
     from replay import robustness
 
-    t0 = time.perf_counter()
-    rob = robustness.robustness(gait.trajectory, steps=2, pushes=[0.0, 20.0], n=1)
-    rob_s = time.perf_counter() - t0
-    sim_steps = 2 * 2 * int(round(gait.trajectory.duration / biped.model.opt.timestep))
-    batch = mujoco.batch.Batch(biped.model, nsim=64)
-    batch.bind("qpos")[:] = gait.trajectory.qpos[0]
-    t0 = time.perf_counter()
-    for _ in range(200):
-        batch.step()
-    raw_batch = 64 * 200 / (time.perf_counter() - t0)
+    pushes = [0.0, 10.0, 20.0, 30.0]
+    per_size = 32 if quick else 128  # 128 or 512 copies: one batch (`replay_batch`'s chunk)
+    threads = os.cpu_count() or 1
+    copies, qpos0 = len(pushes) * per_size, gait.trajectory.qpos[0]
+    rob_runs, raw_runs = [], []
+    for _ in range(1 if quick else repeats):
+        raw_runs.append(_raw_batch_steps_per_second(biped.model, qpos0, threads, nsim=copies))
+        rob = robustness.robustness(
+            gait.trajectory,
+            steps=2,
+            pushes=pushes,
+            n=per_size,
+            qpos_noise=0.005,
+            qvel_noise=0.02,
+            workers=threads,
+        )
+        rob_runs.append(rob)
+        raw_runs.append(_raw_batch_steps_per_second(biped.model, qpos0, threads, nsim=copies))
+    rob = sorted(rob_runs, key=lambda r: r["sim_steps_per_s"])[len(rob_runs) // 2]
+    raw_batch = statistics.median(raw_runs)
     out["robustness"] = {
         "copies": rob["copies"],
-        "wall_s": rob_s,
-        "sim_steps_per_s": sim_steps / rob_s,
+        "steps": rob["steps"],
+        "sim_steps": rob["sim_steps"],
+        "wall_s": rob["wall_time"],
+        "threads": rob["workers"],
+        "sim_steps_per_s": rob["sim_steps_per_s"],
         "raw_batched_steps_per_s": raw_batch,
-        "ratio": sim_steps / rob_s / raw_batch,
+        "ratio": rob["sim_steps_per_s"] / raw_batch,
         "goal_ratio": 0.6,
     }
+    # kaddar9 cyclic gait: one optimum at V = 1 m/s, and a speed sweep warm-started along speed
+    out["cyclic"] = _cyclic_bench(quick)
     # rendering and Rerun logging of the replay above
     from replay import rerun_log, video
 
@@ -173,6 +206,38 @@ def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
         "render_fps": n_frames / render_s if render_s else 0.0,
     }
     return out
+
+
+def _cyclic_bench(quick: bool) -> dict[str, Any]:
+    """Wall times of the kaddar9 optimiser (one process, SLSQP with finite differences)."""
+    from gaitsim.gaits import cyclic
+
+    t0 = time.perf_counter()
+    first = cyclic.optimize(cyclic.problem_for("active", speed=1.0))
+    one = time.perf_counter() - t0
+    speeds = [1.1] if quick else [1.1, 1.2, 1.3]
+    warm_s, cold_s, x = [], [], first.x
+    for v in speeds:
+        problem = cyclic.problem_for("active", speed=v)
+        t0 = time.perf_counter()
+        gait = cyclic.optimize(problem, x)
+        warm_s.append(time.perf_counter() - t0)
+        x = gait.x if gait.feasible else x
+        t0 = time.perf_counter()
+        cyclic.optimize(problem)
+        cold_s.append(time.perf_counter() - t0)
+    return {
+        "one_optimum_V1_s": one,
+        "one_optimum_feasible": bool(first.feasible),
+        "iterations": first.solver["iterations"],
+        "evaluations": first.solver["evaluations"],
+        "gradients": first.solver["gradients"],
+        "goal_s": 20.0,
+        "paper_cpu_time_s": None,
+        "sweep_speeds": speeds,
+        "sweep_warm_s_per_point": statistics.mean(warm_s),
+        "sweep_cold_s_per_point": statistics.mean(cold_s),
+    }
 
 
 def format_table(report: dict[str, Any]) -> str:
@@ -202,9 +267,20 @@ def format_table(report: dict[str, Any]) -> str:
     e, rb, o = report["sweep_executor"], report["robustness"], report["outputs"]
     lines += [
         f"{'sweep speed-up, local / serial':<48} {e['speedup']:>12.2f} {e['goal_speedup']:>10.2f}",
-        f"{'robustness sim steps / raw batched steps':<48} {rb['ratio']:>12.4f}"
+        f"{'batched robustness / raw batched stepping':<48} {rb['ratio']:>12.4f}"
         f" {rb['goal_ratio']:>10.2f}",
         f"{'Rerun logging, s per simulated s':<48} {o['rerun_log_s_per_sim_s']:>12.4f} {'':>10}",
         f"{'render fps, 640x480':<48} {o['render_fps']:>12.1f} {'':>10}",
     ]
+    c = report.get("cyclic")
+    if c:
+        lines += [
+            f"{'kaddar9 optimum, active arms, V = 1 m/s (s)':<48} {c['one_optimum_V1_s']:>12.1f}"
+            f" {c['goal_s']:>10.0f}",
+            f"{'kaddar9 speed sweep, warm-started (s/point)':<48}"
+            f" {c['sweep_warm_s_per_point']:>12.1f} {'':>10}",
+            f"{'kaddar9 speed sweep, cold (s/point)':<48}"
+            f" {c['sweep_cold_s_per_point']:>12.1f} {'':>10}",
+            f"{'Kaddar et al. CPU time (s)':<48} {'not given':>12} {'':>10}",
+        ]
     return "\n".join(lines)

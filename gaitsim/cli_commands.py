@@ -189,6 +189,7 @@ def _validate(trajectory, args: argparse.Namespace, out, out_dir: Path) -> int:
         pulse_width=args.pulse_width,
         friction=args.friction,
         clock=args.clock,
+        controller=getattr(args, "controller", "computed-torque"),
     )
     _check_table(result, out)
     report = result.report()
@@ -325,6 +326,8 @@ def _cmd_robustness(args: argparse.Namespace, out) -> int:
         raise TrajectoryError(f"--steps must be >= 1, got {args.steps}")
     if args.n < 1:
         raise TrajectoryError(f"--n must be >= 1, got {args.n}")
+    if args.workers is not None and args.workers < 1:
+        raise TrajectoryError(f"--workers must be >= 1, got {args.workers}")
     pushes = parse_range(args.push, name="--push")
     trajectory = GaitTrajectory.load(args.gait)
     report = robustness.robustness(
@@ -352,7 +355,8 @@ def _cmd_robustness(args: argparse.Namespace, out) -> int:
         )
     print(
         f"largest push survived by every copy: {report['largest_push_survived']} N*s "
-        f"({report['copies']} copies in {report['wall_time']:.1f} s)",
+        f"({report['copies']} copies in one mujoco.batch run, {report['wall_time']:.1f} s,"
+        f" {report['sim_steps_per_s']:.0f} sim steps/s)",
         file=out,
     )
     json_path, png = robustness.write_report(report, Path(args.output))
@@ -374,6 +378,8 @@ def _executor_arguments(p: argparse.ArgumentParser, *, default_output: str) -> N
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Adds ``generate``, ``sweep`` and ``validate`` to the ``gaitsim`` parser."""
+    from gaitsim import cli_cyclic
+
     gen = sub.add_parser("generate", help="generate an optimal gait")
     gsub = gen.add_subparsers(dest="generator", required=True)
     p = gsub.add_parser(
@@ -394,6 +400,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--starts", type=int, default=32, help="local solves of the W minimisation")
     p.add_argument("-o", "--output", default="gait.npz")
     p.set_defaults(func=_cmd_generate)
+    cli_cyclic.add_generate(gsub)
 
     sw = sub.add_parser("sweep", help="sweep a generator over parameters")
     ssub = sw.add_subparsers(dest="generator", required=True)
@@ -411,8 +418,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--k", default="0:10:1", help="START:STOP:STEP or comma list, N*m/rad")
     _executor_arguments(p, default_output="arm_period.csv")
     p.set_defaults(func=_cmd_sweep_arm_period)
+    cli_cyclic.add_sweep(ssub)
 
-    p = sub.add_parser("robustness", help="replay perturbed copies of a gait: survival versus push")
+    p = sub.add_parser(
+        "robustness",
+        help="replay perturbed copies of a gait in one mujoco.batch run: survival versus push",
+    )
     p.add_argument("gait", help="gait file (.npz)")
     p.add_argument("--steps", type=int, default=5)
     p.add_argument("--n", type=int, default=1, help="copies per push size (noise seeds 0..n-1)")
@@ -425,7 +436,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--torque-limit", type=float, default=None, help="N*m")
     p.add_argument("--qpos-noise", type=float, default=0.0, help="rad")
     p.add_argument("--qvel-noise", type=float, default=0.0, help="rad/s")
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument(
+        "--workers", type=int, default=None, help="threads of the batch (default: all cores)"
+    )
     p.add_argument("-o", "--output", default="robustness.json")
     p.set_defaults(func=_cmd_robustness)
 
@@ -438,6 +451,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--pulse-width", type=float, default=0.002, help="s")
     p.add_argument("--friction", type=float, default=None, help="floor friction override (mu)")
     p.add_argument("--clock", default="auto", choices=["auto", "time", "phase"])
+    p.add_argument(
+        "--controller",
+        default="computed-torque",
+        choices=["computed-torque", "feedforward"],
+        help="computed torque at the simulated state, or the reference torques plus PD",
+    )
     p.add_argument(
         "--out",
         default="runs/validate",

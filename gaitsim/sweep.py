@@ -34,7 +34,15 @@ from typing import Any
 from gaitsim.atomic import atomic_path
 from gaitsim.errors import GaitsimError, ModelError
 
-__all__ = ["EXECUTORS", "GENERATORS", "point_key", "run_chain", "run_sweep", "load_rows"]
+__all__ = [
+    "EXECUTORS",
+    "GENERATORS",
+    "point_key",
+    "run_chain",
+    "run_sweep",
+    "load_rows",
+    "solve_cyclic",
+]
 
 EXECUTORS = ("serial", "local", "dask")
 
@@ -104,9 +112,156 @@ def _arm_period_point(
     return {"period": measured, "formula": models.summary(biped)["arm_period"]}, {}
 
 
+def _cyclic_better(a, b):
+    """The better of two gaits: feasible first, then lower C_Gamma (else the larger margin)."""
+    if a is None:
+        return b
+    if a.feasible != b.feasible:
+        return a if a.feasible else b
+    if a.feasible:
+        return a if a.cost <= b.cost else b
+    return a if a.solver["worst_margin"] >= b.solver["worst_margin"] else b
+
+
+def _replay_verdict(trajectory, steps: int) -> dict[str, Any]:
+    """Physics verdict of ``replay(trajectory, steps=steps)`` as row fields (None when steps 0)."""
+    if steps <= 0:
+        return {"replay_passed": None, "replay_steps_completed": None, "replay_failure": ""}
+    from replay.sim import replay
+
+    try:
+        res = replay(trajectory, steps=steps)
+    except GaitsimError as exc:  # a diverging simulation is a verdict, not a failed point
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return {"replay_passed": False, "replay_steps_completed": 0, "replay_failure": first[:160]}
+    failure = res.failure
+    if not res.passed and not failure:
+        names = dict.fromkeys(f"{c.source}:{c.name}" for c in res.failed_checks())
+        failure = "failed " + ",".join(names)
+    return {
+        "replay_passed": bool(res.passed),
+        "replay_steps_completed": int(res.steps_completed),
+        "replay_failure": failure[:160],
+    }
+
+
+def _evaluated(problem, x):
+    """A `CyclicGait` at ``x`` without optimising (``maxiter`` 0: quick looks, smoke tests)."""
+    import numpy as np
+
+    from gaitsim.gaits import cyclic
+    from gaitsim.gaits.cyclic_eval import evaluate
+
+    t0 = time.perf_counter()
+    ev = evaluate(problem, x)
+    worst = float(np.min(ev.ineq)) if ev.ineq.size else 0.0
+    eq = float(np.max(np.abs(ev.eq))) if ev.eq.size else 0.0
+    solver = {
+        "method": "none",
+        "message": "not optimised (maxiter 0): the start point evaluated",
+        "iterations": 0,
+        "wall_time_s": time.perf_counter() - t0,
+        "worst_margin": worst,
+        "worst_equality": eq,
+    }
+    return cyclic.CyclicGait(problem, x, ev, ev.cost, worst >= -1e-6 and eq <= 1e-5, solver)
+
+
+def solve_cyclic(
+    arms: str,
+    speed: float,
+    *,
+    k: float = 0.0,
+    mu: float = 0.7,
+    arm_limit_deg: float | None = 60.0,
+    maxiter: int = 200,
+    x0: Sequence[float] | None = None,
+):
+    """Optimises one cyclic kaddar9 step from ``x0`` (a warm start) or `initial_guess`.
+
+    A warm start that ends infeasible is retried once from `initial_guess` and the better
+    result kept (feasible first, then the lower C_Gamma, else the larger worst margin).
+    ``maxiter`` 0 evaluates the start point without optimising.
+
+    Returns:
+        (gait, start): the `CyclicGait` and ``"cold"``, ``"warm"`` or ``"cold-retry"``.
+    """
+    import numpy as np
+
+    from gaitsim.gaits import cyclic
+
+    problem = cyclic.problem_for(arms, speed=speed, k=k, mu=mu, arm_limit_deg=arm_limit_deg)
+
+    def run(x):
+        if maxiter == 0:
+            return _evaluated(problem, cyclic.initial_guess(problem) if x is None else x)
+        return cyclic.optimize(problem, x, maxiter=maxiter)
+
+    if x0 is not None and len(x0) == len(problem.layout.names):
+        gait = run(np.asarray(x0, float))
+        if gait.feasible:
+            return gait, "warm"
+        cold = run(None)
+        best = _cyclic_better(gait, cold)
+        return best, ("cold-retry" if best is cold else "warm")
+    return run(None), "cold"
+
+
+def _cyclic_point(
+    params: dict[str, Any], warm: dict[str, Any] | None
+) -> tuple[dict[str, Any], dict]:
+    """One optimal cyclic kaddar9 step (Kaddar et al. 2015), warm-started from the chain's last.
+
+    Params: ``arms``, ``k``, ``speed`` and optionally ``mu``, ``arm_limit_deg``, ``maxiter``
+    (0: no optimisation), ``replay_steps`` (default 10; 0 skips the physics replay). See
+    `solve_cyclic` for the warm start and its cold retry.
+    """
+    import numpy as np
+
+    from gaitsim import models
+
+    arms = params["arms"]
+    x0 = warm.get("x") if isinstance(warm, dict) and warm.get("arms") == arms else None
+    if isinstance(warm, list):
+        x0 = warm
+    gait, start = solve_cyclic(
+        arms,
+        float(params["speed"]),
+        k=float(params.get("k", 0.0)),
+        mu=float(params.get("mu", 0.7)),
+        arm_limit_deg=params.get("arm_limit_deg", 60.0),
+        maxiter=int(params.get("maxiter", 200)),
+        x0=x0,
+    )
+    problem = gait.problem
+    traj = gait.trajectory(refine=int(params.get("refine", 10)))
+    prov = traj.provenance
+    summary = models.summary(problem.biped)
+    period = summary.get("arm_period")
+    row = {
+        "C_Gamma": float(gait.cost),
+        "feasible": bool(gait.feasible),
+        "fine_check_passed": bool(prov.solver["fine_check"]["passed"]),
+        "worst_margin": float(gait.solver["worst_margin"]),
+        "d": float(prov.parameters["d"]),
+        "T": float(prov.parameters["T"]),
+        "Tds_over_T": float(prov.parameters["Tds_over_T"]),
+        "arm_amplitude_deg": float(np.degrees(gait.arm_amplitude())),
+        "iterations": int(gait.solver["iterations"]),
+        "wall_time_s": float(gait.solver["wall_time_s"]),
+        "solver_message": str(gait.solver["message"]),
+        "start": start,
+        "arm_period_s": None if period is None else float(period),
+        "stride_over_To": None if period is None else 2.0 * float(prov.parameters["T"]) / period,
+        **_replay_verdict(traj, int(params.get("replay_steps", 10))),
+    }
+    return row, {"arms": arms, "x": np.asarray(gait.x, float).tolist()}
+
+
 GENERATORS: dict[str, Callable[[dict[str, Any], dict | None], tuple[dict[str, Any], dict]]] = {
     "ballistic": _ballistic_point,
     "arm_period": _arm_period_point,
+    "cyclic": _cyclic_point,
 }
 
 
@@ -262,7 +417,7 @@ def run_sweep(
     """Runs a sweep and returns its rows (flat dicts), in chain order.
 
     Args:
-        generator: a key of `GENERATORS` (``"ballistic"``, ``"arm_period"``).
+        generator: a key of `GENERATORS` (``"ballistic"``, ``"arm_period"``, ``"cyclic"``).
         chains: lists of point parameter dicts; points of one chain run in order.
         out: the CSV; the points are stored beside it in ``OUT.points/``.
         executor: ``serial``, ``local`` or ``dask``.

@@ -6,6 +6,10 @@ follows from the held contacts (``J qacc + Jdot qvel = 0``), and
 `gaitsim.dynamics.inverse_dynamics` returns the torques: in point-foot single support the stance
 angle is free (underactuated) and evolves with the dynamics; in double support the redundancy is
 resolved by least torque within the friction cones (Kaddar Appendix A).
+
+`BatchComputedTorque` is the same controller over a stack of simulations (`replay.batch`), for
+one contact point; `replay.replay` uses it with a stack of one wherever it applies, so that a
+copy in a batch and the single run compute bit-identical torques.
 """
 
 from __future__ import annotations
@@ -38,6 +42,21 @@ class Gains:
 def default_gains() -> Gains:
     """Returns the documented default gains (kp = 400 1/s^2, kd = 40 1/s)."""
     return Gains()
+
+
+_CONSISTENT = 1e-9  # m/s^2: contact rows met by the plain least-squares acceleration
+
+
+def _constrained_lstsq(
+    jac: np.ndarray, rhs: np.ndarray, sel: np.ndarray, target: np.ndarray
+) -> np.ndarray:
+    """Argmin |sel qacc - target| subject to jac qacc = rhs (null-space method)."""
+    base, *_ = np.linalg.lstsq(jac, rhs, rcond=None)
+    _, sv, vt = np.linalg.svd(jac)
+    rank = int(np.sum(sv > 1e-10 * max(sv[0], 1.0)))
+    null = vt[rank:].T
+    z, *_ = np.linalg.lstsq(sel @ null, target - sel @ base, rcond=None)
+    return base + null @ z
 
 
 class ComputedTorque:
@@ -83,6 +102,11 @@ class ComputedTorque:
         else:
             a, b = sel, a_des
         qacc, *_ = np.linalg.lstsq(a, b, rcond=None)  # minimum norm where the rows leave freedom
+        if contacts and np.max(np.abs(jac @ qacc + jdq)) > _CONSISTENT:
+            # closed chain (double support on two feet): the joint targets over-determine the
+            # motion, and plain least squares would trade contact accelerations against them;
+            # hold the contacts exactly and track the joints in least squares
+            qacc = _constrained_lstsq(jac, -jdq, sel, a_des)
         return qacc
 
     def phase_task(
@@ -145,3 +169,280 @@ class ComputedTorque:
         if np.any(ctrl != inv.ctrl):
             self.clipped_steps += 1
         return ctrl, inv
+
+
+# --- the computed torque over a stack of simulations ----------------------------------------------
+# Every product below is written as elementwise operations and sums over a fixed, explicit
+# order of terms, and the only solver is `np.linalg.solve` (one LAPACK call per matrix): each
+# simulation's torques are then bit-identical whether it is computed alone (n = 1, as
+# `replay.replay` does) or inside a stack of any size (`replay.batch`).
+
+#: MjData fields `Kinematics` reads (position and velocity stages).
+KINEMATIC_FIELDS = (
+    "qpos",
+    "qvel",
+    "M",
+    "qfrc_bias",
+    "qfrc_passive",
+    "cdof",
+    "cdof_dot",
+    "cvel",
+    "subtree_com",
+    "site_xpos",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Kinematics:
+    """Position- and velocity-stage quantities of n simulations, each array (n, ...).
+
+    ``M`` is MuJoCo's sparse (CSR) inertia ``MjData.M``, (n, nM); the other names are the
+    `mujoco.MjData` fields of the same name.
+    """
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    M: np.ndarray
+    qfrc_bias: np.ndarray
+    qfrc_passive: np.ndarray
+    cdof: np.ndarray
+    cdof_dot: np.ndarray
+    cvel: np.ndarray
+    subtree_com: np.ndarray
+    site_xpos: np.ndarray
+
+    @classmethod
+    def from_data(cls, data: mujoco.MjData) -> Kinematics:
+        """One simulation (n = 1) from an MjData after `mujoco.mj_step1` or `mj_forward`."""
+        return cls(**{f: np.array(getattr(data, f))[None] for f in KINEMATIC_FIELDS})
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], ids: np.ndarray) -> Kinematics:
+        """The simulations ``ids`` of (nsim, ...) arrays named as the fields (`mujoco.batch`).
+
+        All of them in order are the arrays themselves (not copies).
+        """
+        first = next(iter(arrays.values()))
+        if ids.size == first.shape[0] and np.array_equal(ids, np.arange(ids.size)):
+            return cls(**{f: arrays[f] for f in KINEMATIC_FIELDS})
+        return cls(**{f: arrays[f][ids] for f in KINEMATIC_FIELDS})
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Sum over the last axis, term by term in index order: a[..., 0] b[..., 0] + ..."""
+    acc = a[..., 0] * b[..., 0]
+    for j in range(1, a.shape[-1]):
+        acc = acc + a[..., j] * b[..., j]
+    return acc
+
+
+def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n, p, q) @ (n, q, r), term by term in index order (see `_dot`)."""
+    acc = a[:, :, 0, None] * b[:, None, 0, :]
+    for j in range(1, a.shape[2]):
+        acc = acc + a[:, :, j, None] * b[:, None, j, :]
+    return acc
+
+
+def _matvec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """(n, p, q) @ (n, q), term by term in index order (see `_dot`)."""
+    acc = a[:, :, 0] * x[:, None, 0]
+    for j in range(1, a.shape[2]):
+        acc = acc + a[:, :, j] * x[:, None, j]
+    return acc
+
+
+class BatchComputedTorque:
+    """`ComputedTorque` for n simulations at once, for contact sets that leave it underactuated.
+
+    It covers the contact sets for which `gaitsim.dynamics.inverse_dynamics` takes its
+    underactuated branch whatever the configuration: one contact point (``nu + 2 < nv``, actuators
+    that drive single joints with unit gear), i.e. point-foot single support. There the
+    square system of ``inverse_dynamics`` (dynamics, held contacts, and the tracking task on the
+    actuated joints) is solved exactly after eliminating the actuated accelerations, which leaves
+    one (nv - nu + 2)-square solve per simulation. Other contact sets (`covers` is False) go
+    through `ComputedTorque`.
+    """
+
+    def __init__(self, biped: Biped, gains: Gains | None = None):
+        self.biped = biped
+        self.gains = gains or default_gains()
+        m = biped.model
+        self.act = np.asarray(biped.actuated_dofs)
+        self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
+        sel = np.zeros((self.act.size, biped.nv))
+        sel[np.arange(self.act.size), self.act] = 1.0
+        self._selection = np.array_equal(np.asarray(biped.actuation_matrix), sel.T)
+        rows = np.repeat(np.arange(m.nv), m.M_rownnz)
+        self._m_rows, self._m_cols = rows, np.asarray(m.M_colind)
+        # position of each dense entry in the CSR values, nM for a structural zero
+        where = np.full((m.nv, m.nv), m.nM)
+        where[rows, self._m_cols] = np.arange(m.nM)
+        where[self._m_cols, rows] = np.arange(m.nM)
+        a, u = self.act, self.unact
+        self._m_uu, self._m_ua, self._m_a = where[np.ix_(u, u)], where[np.ix_(u, a)], where[a]
+        # the dofs that move each body (its own and its ancestors'), for the Jacobians
+        self._chain = np.zeros((m.nbody, m.nv), bool)
+        for b in range(1, m.nbody):
+            node = b
+            while node > 0:
+                adr, num = m.body_dofadr[node], m.body_dofnum[node]
+                self._chain[b, adr : adr + num] = True
+                node = m.body_parentid[node]
+        self._site = {s: int(m.site(s).id) for s in biped.all_contact_sites}
+        self._site_info = {}
+        for s, sid in self._site.items():
+            body = int(m.site_bodyid[sid])
+            chain = np.flatnonzero(self._chain[body])
+            self._site_info[s] = (sid, body, int(m.body_rootid[body]), chain)
+
+    def covers(self, contacts: Sequence[str]) -> bool:
+        """True when this class computes the torques for ``contacts`` (see the class)."""
+        # one contact point: its (x, z) rows are independent through the root's slides, so the
+        # reduced system is regular; more points can leave it singular (a flat foot, or double
+        # support with passive joints), where `ComputedTorque`'s pseudo-inverse is needed
+        return (
+            self._selection
+            and len(contacts) == 1
+            and contacts[0] in self._site
+            and self.biped.nu + 2 < self.biped.nv
+        )
+
+    def dense_mass(self, kin: Kinematics) -> np.ndarray:
+        """The inertia matrices (n, nv, nv) from the CSR rows (a copy, no arithmetic)."""
+        nv = self.biped.nv
+        out = np.zeros((kin.M.shape[0], nv, nv))
+        out[:, self._m_rows, self._m_cols] = kin.M
+        out[:, self._m_cols, self._m_rows] = kin.M
+        return out
+
+    def site_terms(self, kin: Kinematics, site: str) -> tuple[np.ndarray, np.ndarray]:
+        """Returns ``(J (n, 2, nv), Jdot qvel (n, 2))`` of a site's world (x, z) (as mj_jacDot)."""
+        sid, body, root, chain = self._site_info[site]  # the columns off the chain are zero
+        off = kin.site_xpos[:, sid] - kin.subtree_com[:, root]  # (n, 3)
+        o0, o1, o2 = off[:, 0, None], off[:, 1, None], off[:, 2, None]
+        c, cd = kin.cdof[:, chain], kin.cdof_dot[:, chain]  # rotation, then translation
+        n = off.shape[0]
+        jac = np.zeros((n, 2, self.biped.nv))
+        jac[:, 0, chain] = c[..., 3] + (c[..., 1] * o2 - c[..., 2] * o1)
+        jac[:, 1, chain] = c[..., 5] + (c[..., 0] * o1 - c[..., 1] * o0)
+        # translational velocity of the point: cvel moved from the subtree com to the point
+        v = kin.cvel[:, body]
+        p0 = (v[:, 3] - (off[:, 1] * v[:, 2] - off[:, 2] * v[:, 1]))[:, None]
+        p1 = (v[:, 4] - (off[:, 2] * v[:, 0] - off[:, 0] * v[:, 2]))[:, None]
+        p2 = (v[:, 5] - (off[:, 0] * v[:, 1] - off[:, 1] * v[:, 0]))[:, None]
+        djac = np.stack(
+            [
+                cd[..., 3]
+                + (cd[..., 1] * o2 - cd[..., 2] * o1)
+                + (c[..., 1] * p2 - c[..., 2] * p1),
+                cd[..., 5]
+                + (cd[..., 0] * o1 - cd[..., 1] * o0)
+                + (c[..., 0] * p1 - c[..., 1] * p0),
+            ],
+            axis=1,
+        )  # (n, 2, chain)
+        return jac, _dot(djac, kin.qvel[:, None, chain])
+
+    def __call__(
+        self,
+        kin: Kinematics,
+        qpos_ref: np.ndarray,
+        qvel_ref: np.ndarray,
+        qacc_ref: np.ndarray,
+        contacts: Sequence[str],
+        *,
+        phase_row: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Returns the unclipped torques (n, nu); the references are (n, nv) each.
+
+        With ``phase_row`` the task is `ComputedTorque.phase_task` (virtual constraints on the
+        phase variable), else the actuated joints' desired accelerations of
+        `ComputedTorque.desired_qacc`. A simulation whose system is singular gets NaN torques.
+        """
+        g, a, u = self.gains, self.act, self.unact
+        qpos, qvel = kin.qpos, kin.qvel
+        values = np.concatenate([kin.M, np.zeros((kin.M.shape[0], 1))], axis=1)
+        h = kin.qfrc_bias - kin.qfrc_passive
+        terms = [self.site_terms(kin, s) for s in contacts]
+        jac = np.concatenate([t[0] for t in terms], axis=1) if len(terms) > 1 else terms[0][0]
+        jdq = np.concatenate([t[1] for t in terms], axis=1) if len(terms) > 1 else terms[0][1]
+        m_ua = values[:, self._m_ua]
+        j_a = jac[:, :, a]
+        sys_m = values[:, self._m_uu]  # dynamics rows of the unactuated dofs, in qacc_u
+        sys_j = jac[:, :, u]  # contact rows, in qacc_u
+        if phase_row is None:
+            # qacc_a = r: the desired accelerations of `ComputedTorque.desired_qacc`
+            p0_a = (
+                qacc_ref[:, a]
+                + g.kd * (qvel_ref[:, a] - qvel[:, a])
+                + g.kp * (qpos_ref[:, a] - qpos[:, a])
+            )
+            d1 = w = None
+        else:
+            terms_s = [(int(j), float(phase_row[j])) for j in np.flatnonzero(phase_row)]
+            s_dot_ref = _dot_sparse(qvel_ref, terms_s)[:, None]
+            s_dd_ref = _dot_sparse(qacc_ref, terms_s)[:, None]
+            d1 = qvel_ref[:, a] / s_dot_ref
+            d2 = (qacc_ref[:, a] - d1 * s_dd_ref) / s_dot_ref**2
+            s_dot = _dot_sparse(qvel, terms_s)[:, None]
+            r = (
+                d2 * s_dot**2
+                + g.kd * (d1 * s_dot - qvel[:, a])
+                + g.kp * (qpos_ref[:, a] - qpos[:, a])
+            )
+            # C qacc = r with C = S - d1 row^T: qacc_a = r + d1 s_dd with s_dd = row . qacc, so
+            # qacc_a = p0_a + d1 (w . qacc_u), w = row_u / (1 - row_a . d1)
+            row = np.asarray(phase_row, float)
+            ta = [(i, c) for i, (j, c) in enumerate((j, row[j]) for j in a) if c != 0.0]
+            tu = [(i, c) for i, (j, c) in enumerate((j, row[j]) for j in u) if c != 0.0]
+            den = 1.0 - _dot_sparse(d1, ta)
+            w = np.zeros((d1.shape[0], u.size))
+            for i, c in tu:
+                w[:, i] = c / den
+            p0_a = r + d1 * (_dot_sparse(r, ta) / den)[:, None]
+        nun, nk = u.size, jac.shape[1]
+        # the rows of the unactuated dofs' dynamics, then the contact rows: in qacc_a, then qacc_u
+        rows_a = np.concatenate([m_ua, j_a], axis=1)
+        rows_u = np.concatenate([sys_m, sys_j], axis=1)
+        if d1 is None:
+            times_p0 = _matvec(rows_a, p0_a)
+        else:
+            both = _matmul(rows_a, np.stack([d1, p0_a], axis=2))
+            times_p0 = both[:, :, 1]
+            rows_u = rows_u + both[:, :, 0, None] * w[:, None, :]
+        sys = np.zeros((qpos.shape[0], nun + nk, nun + nk))
+        sys[:, :, :nun] = rows_u
+        sys[:, :nun, nun:] = -np.swapaxes(sys_j, 1, 2)
+        rhs = np.concatenate([-h[:, u], -jdq], axis=1) - times_p0
+        sol = _solve(sys, rhs)
+        acc_u, lam = sol[:, :nun], sol[:, nun:]
+        qacc = np.zeros((qpos.shape[0], self.biped.nv))
+        qacc[:, u] = acc_u
+        qacc[:, a] = p0_a if d1 is None else p0_a + d1 * _dot(w, acc_u)[:, None]
+        return _matvec(values[:, self._m_a], qacc) + h[:, a] - _matvec(np.swapaxes(j_a, 1, 2), lam)
+
+
+def _dot_sparse(a: np.ndarray, terms: list[tuple[int, float]]) -> np.ndarray:
+    """Sum of a[..., j] c over ``terms`` (j, c), in order (zero when there are none)."""
+    if not terms:
+        return np.zeros(a.shape[:-1])
+    j, c = terms[0]
+    acc = a[..., j] * c
+    for j, c in terms[1:]:
+        acc = acc + a[..., j] * c
+    return acc
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solves each square system of the stack; a singular one gives NaN."""
+    try:
+        return np.linalg.solve(a, b[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        out = np.full(b.shape, np.nan)
+        for i in range(a.shape[0]):
+            try:
+                out[i] = np.linalg.solve(a[i : i + 1], b[i : i + 1, :, None])[0, :, 0]
+            except np.linalg.LinAlgError:
+                pass
+        return out

@@ -9,6 +9,8 @@ from gaitsim.trajectory import GaitTrajectory
 
 __all__ = ["check_reference"]
 
+_ROUNDING = 1e-9  # m
+
 
 def check_reference(
     trajectory: GaitTrajectory, biped: models.Biped, *, mu: float
@@ -56,7 +58,12 @@ def check_reference(
                 heights.append(min(d.site(s).xpos[2] for s in free))
             out.append(
                 checks.clearance(
-                    t[idx], np.array(heights), source=src, step=0, contact=",".join(free)
+                    t[idx],
+                    np.array(heights),
+                    source=src,
+                    step=0,
+                    tol=_ROUNDING,  # a foot that just took off is at the floor, to rounding
+                    contact=",".join(free),
                 )
             )
     for ev in trajectory.events:

@@ -1,19 +1,22 @@
 """Robustness of a gait in physics: many perturbed replays, survival versus perturbation size.
 
-Each copy is a full `replay.replay` of the gait on a perturbed simulated biped (the controller
-keeps the nominal model): initial-state noise, link-mass and inertia scaling, friction, actuator
-torque limits, and a horizontal push of a given impulse at a given phase. Copies run in parallel
-on local processes (`concurrent.futures`). An unperturbed copy follows exactly the code path of
-the plain replay, so its states are bit-identical to it.
+Each copy is a replay of the gait on a perturbed simulated biped (the controller keeps the
+nominal model): initial-state noise, link-mass and inertia scaling, friction, actuator torque
+limits, and a horizontal push of a given impulse at a given phase. All copies of all push sizes
+run together in `mujoco.batch` (`replay.batch.replay_batch`: one batched step for every copy,
+the computed torque vectorised across the copies, the impulsive resets applied per copy). The
+single-run replay `replay.replay` takes the same code path with one simulation, so a copy's
+states are bit-identical to `replay.replay` with the same perturbation (an unperturbed copy to
+the plain replay).
 
-Note: the copies are independent replays, not one `mujoco.batch` rollout: the contact-consistent
-controller is per-simulation Python, and a vectorised re-implementation would not reproduce the
-single-run replay bit for bit.
+A copy reports how its run ended (survived, steps completed, the failure, and ``completed`` among
+the failed checks when it ended early); the per-sample checks of `replay.replay` (friction cone,
+slip, clearance, tracking, limits) are not evaluated in the batch: `run_copy` replays one copy
+with all of them.
 """
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import os
 import time
@@ -24,7 +27,9 @@ from typing import Any
 import numpy as np
 
 from gaitsim.atomic import atomic_path
+from gaitsim.errors import TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
+from replay.batch import replay_batch
 from replay.perturb import Perturbation
 from replay.sim import replay
 
@@ -34,7 +39,7 @@ __all__ = ["robustness", "run_copy", "write_report"]
 def run_copy(
     trajectory: GaitTrajectory, steps: int, perturbation: Perturbation, friction: float | None
 ) -> dict:
-    """Replays one perturbed copy and returns its summary (JSON data)."""
+    """Replays one perturbed copy with `replay.replay` (every check) and returns its summary."""
     res = replay(trajectory, steps=steps, perturbation=perturbation, friction=friction)
     survived = (not res.fell) and res.steps_completed == steps
     return {
@@ -62,7 +67,7 @@ def robustness(
     qvel_noise: float = 0.0,
     workers: int | None = None,
 ) -> dict[str, Any]:
-    """Replays ``n`` copies per push size and reports survival.
+    """Replays ``n`` copies per push size in one `mujoco.batch` run and reports survival.
 
     Args:
         trajectory: the gait (with a cyclic relabelling for several steps).
@@ -77,12 +82,20 @@ def robustness(
         torque_limit: actuator torque limit in N*m, or None.
         qpos_noise: initial joint-angle noise, rad.
         qvel_noise: initial joint-rate noise, rad/s.
-        workers: processes (default: the machine's cores; 1 runs in this process).
+        workers: threads of the batch (default: the machine's cores).
 
     Returns:
         The report: per push size the survival rate, mean steps survived and the failing checks,
         the largest push every copy survived, and the timing.
     """
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise TrajectoryError(f"n must be an integer >= 1, got {n!r}")
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1
+    ):
+        raise TrajectoryError(f"workers must be an integer >= 1, got {workers!r}")
+    if not len(pushes):
+        raise TrajectoryError("pushes must hold at least one push impulse")
     t0 = time.perf_counter()
     jobs = []
     for push in pushes:
@@ -100,19 +113,18 @@ def robustness(
             )
             jobs.append((float(push), p))
     workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        outcomes = [run_copy(trajectory, steps, p, friction) for _, p in jobs]
-    else:
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-            outcomes = list(
-                pool.map(
-                    run_copy,
-                    [trajectory] * len(jobs),
-                    [steps] * len(jobs),
-                    [p for _, p in jobs],
-                    [friction] * len(jobs),
-                )
-            )
+    run = replay_batch(
+        trajectory, [p for _, p in jobs], steps=steps, friction=friction, nthread=workers
+    )
+    outcomes = [
+        {
+            "survived": c.survived,
+            "steps_survived": c.steps_completed,
+            "failure": c.failure,
+            "failed_checks": c.failed_checks(),
+        }
+        for c in run.copies
+    ]
     curve = []
     for push in pushes:
         rows = [o for (size, _), o in zip(jobs, outcomes, strict=True) if size == float(push)]
@@ -130,6 +142,7 @@ def robustness(
             }
         )
     survived_all = [c["push_impulse"] for c in curve if c["survival_rate"] == 1.0]
+    wall = time.perf_counter() - t0
     return {
         "steps": steps,
         "copies_per_size": n,
@@ -146,8 +159,11 @@ def robustness(
         "curve": curve,
         "largest_push_survived": max(survived_all, key=abs) if survived_all else None,
         "copies": len(jobs),
-        "wall_time": time.perf_counter() - t0,
-        "workers": workers,
+        "engine": "mujoco.batch",
+        "sim_steps": run.sim_steps,
+        "sim_steps_per_s": run.sim_steps / wall if wall > 0 else 0.0,
+        "wall_time": wall,
+        "workers": run.nthread,
     }
 
 

@@ -13,7 +13,15 @@ from gaitsim import checks, dynamics, models
 from gaitsim.errors import GaitsimError, PhysicsDivergenceError, TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
 from replay import reference_checks
-from replay.controller import ComputedTorque, Gains, default_gains
+from replay.controller import (
+    BatchComputedTorque,
+    ComputedTorque,
+    Gains,
+    Kinematics,
+    _dot_sparse,
+    default_gains,
+)
+from replay.feedforward import FeedforwardPD
 from replay.perturb import Perturbation, apply_push, perturb_model, perturb_state
 from replay.reset import ResetRecord, apply_reset
 
@@ -28,6 +36,7 @@ _GRAZE_TOL = (
     1e-3  # m, how far below z = 0 a swing point may dip (soft-contact sinkage of the stance point)
 )
 _FORCE_TOL = 1e-3  # N, friction and unilateral slack for soft contacts
+CONTROLLERS = ("computed-torque", "feedforward")
 _CTRL_ABSURD = 1e5  # N*m, torques beyond this mean the controller has diverged
 _RMS_TOL = np.radians(1.0)
 _MAX_TOL = np.radians(5.0)
@@ -54,6 +63,10 @@ class ReplayOptions:
             joints become functions of the unactuated angle, Aoustin & Formal'skii's "driven
             angles as functions of the undriven angle"), or ``"auto"``: phase in underactuated
             point-foot single support, time otherwise.
+        controller: ``"computed-torque"`` (contact-consistent inverse dynamics at the simulated
+            state, `replay.controller.ComputedTorque`) or ``"feedforward"`` (the reference's
+            torques plus inertia-scaled PD, `replay.feedforward.FeedforwardPD`; needs a
+            reference whose ``ctrl`` holds its torques).
     """
 
     steps: int = 10
@@ -64,10 +77,15 @@ class ReplayOptions:
     clock: str = "auto"
     strict: bool = False
     perturbation: Perturbation | None = None
+    controller: str = "computed-torque"
 
     def __post_init__(self) -> None:
         if self.clock not in ("auto", "time", "phase"):
             raise TrajectoryError(f"clock must be 'auto', 'time' or 'phase', got {self.clock!r}")
+        if self.controller not in CONTROLLERS:
+            raise TrajectoryError(
+                f"controller must be one of {list(CONTROLLERS)}, got {self.controller!r}"
+            )
         if (
             isinstance(self.steps, bool)
             or not isinstance(self.steps, int | np.integer)
@@ -188,6 +206,7 @@ class ReplayResult:
                     "gains": dataclasses.asdict(self.options.gains),
                     "friction": self.options.friction,
                     "clock": self.options.clock,
+                    "controller": self.options.controller,
                 },
                 "steps_completed": self.steps_completed,
                 "fell": self.fell,
@@ -232,13 +251,79 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def _interp(ref: GaitTrajectory, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    t = ref.t - ref.t[0]
-    tau = min(max(tau, 0.0), t[-1])
-    i = int(np.clip(np.searchsorted(t, tau) - 1, 0, t.size - 2))
-    w = (tau - t[i]) / (t[i + 1] - t[i])
-    lerp = lambda a: (1 - w) * a[i] + w * a[i + 1]  # noqa: E731
-    return lerp(ref.qpos), lerp(ref.qvel), lerp(ref.qacc)
+@dataclasses.dataclass(frozen=True)
+class _Step:
+    """What the replay needs of step k's reference (shared with `replay.batch`).
+
+    Its arithmetic on states is elementwise (the sums in a fixed order), so each row of a stack
+    of states gets the same values whatever the stack's size.
+    """
+
+    ref: GaitTrajectory
+    duration: float
+    phase: Any  # the single phase of the step, or None
+    landing: str | None  # the contact that lands at the impulsive reset, or None
+    hind: str | None  # the contact that takes off there
+    event: Any
+    row: np.ndarray | None  # phase variable s = row . qpos, or None for the time clock
+    s_ref: np.ndarray
+    t_rel: np.ndarray  # reference sample times from the step's start
+    table: np.ndarray  # reference (qpos | qvel | qacc) per sample
+    row_terms: list  # the nonzero (index, coefficient) of row
+
+    @classmethod
+    def make(cls, trajectory: GaitTrajectory, k: int, biped: models.Biped, clock: str) -> _Step:
+        ref = trajectory.step(k, biped) if k else trajectory
+        resets_ev = [e for e in ref.events if e.kind == "impulsive_reset"]
+        event = resets_ev[0] if resets_ev else None
+        landing = event.contacts[0] if event is not None else None
+        hind = [c for c in event.contacts if c != landing][0] if event is not None else None
+        row, s_ref = _phase_variable(biped, ref, clock)
+        phase = ref.phases[0] if len(ref.phases) == 1 else None
+        terms = [] if row is None else [(int(j), float(row[j])) for j in np.flatnonzero(row)]
+        table = np.concatenate([ref.qpos, ref.qvel, ref.qacc], axis=1)
+        return cls(
+            ref,
+            ref.duration,
+            phase,
+            landing,
+            hind,
+            event,
+            row,
+            s_ref,
+            ref.t - ref.t[0],
+            table,
+            terms,
+        )
+
+    def reference_time(self, qpos: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """The reference time (n,) of states ``qpos`` (n, nq) reached ``tau`` (n,) into the step."""
+        if self.row is None:
+            return np.asarray(tau, float)
+        return np.interp(_dot_sparse(qpos, self.row_terms), self.s_ref, self.t_rel)
+
+    def interp(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference (qpos, qvel, qacc), (n, nq) each, at reference times ``tau`` (n,)."""
+        t = self.t_rel
+        tau = np.minimum(np.maximum(np.asarray(tau, float), 0.0), t[-1])
+        i = np.clip(np.searchsorted(t, tau) - 1, 0, t.size - 2)
+        w = ((tau - t[i]) / (t[i + 1] - t[i]))[:, None]
+        x = (1 - w) * self.table[i] + w * self.table[i + 1]
+        nq = self.ref.qpos.shape[1]
+        return x[:, :nq], x[:, nq : 2 * nq], x[:, 2 * nq :]
+
+    def ctrl(self, tau: np.ndarray) -> np.ndarray:
+        """The reference torques (n, nu) at reference times ``tau`` (n,), linear in time."""
+        t = self.t_rel
+        tau = np.minimum(np.maximum(np.asarray(tau, float), 0.0), t[-1])
+        i = np.clip(np.searchsorted(t, tau) - 1, 0, t.size - 2)
+        w = ((tau - t[i]) / (t[i + 1] - t[i]))[:, None]
+        return (1 - w) * self.ref.ctrl[i] + w * self.ref.ctrl[i + 1]
+
+    def contacts(self, tau_ref: float) -> tuple[str, ...]:
+        """The contact set the reference holds at ``tau_ref``."""
+        ph = self.phase or self.ref.phase_at(self.ref.t[0] + min(tau_ref, self.duration))
+        return tuple(ph.contacts)
 
 
 def _phase_variable(
@@ -324,6 +409,11 @@ def replay(
     cdata = data if pert is None else mujoco.MjData(nominal.model)  # controller's view
     pushed = pert is None or pert.push_impulse == 0.0
     ctl = ComputedTorque(nominal, options.gains, mu=mu)
+    fast = BatchComputedTorque(nominal, options.gains)
+    feedforward = (
+        FeedforwardPD(nominal, options.gains) if options.controller == "feedforward" else None
+    )
+    fast_clipped = 0
     sites = biped.all_contact_sites
     sensor_adr = {
         side: m.sensor_adr[m.sensor(f"{side}_foot_contact").id] for side in ("left", "right")
@@ -349,15 +439,11 @@ def replay(
     completed = 0
     step_start = 0.0
     for k in range(options.steps):
-        ref = trajectory.step(k, biped) if k else trajectory
-        duration = ref.duration
-        phase = ref.phases[0] if len(ref.phases) == 1 else None
-        resets_ev = [e for e in ref.events if e.kind == "impulsive_reset"]
-        event = resets_ev[0] if resets_ev else None
-        landing = event.contacts[0] if event is not None else None
+        st = _Step.make(trajectory, k, biped, options.clock)
+        ref, duration, phase, event, landing = st.ref, st.duration, st.phase, st.event, st.landing
         first = len(rec["t"])
         touched = False
-        row, s_ref = _phase_variable(biped, ref, options.clock)
+        row = st.row
         while True:
             if (
                 not pushed
@@ -394,13 +480,19 @@ def replay(
                         f" by {duration * (1 + _LATE_FRACTION):.3f} s"
                     )
                 break
-            if row is not None:  # the reference at the current stance angle
-                tau_ref = float(np.interp(row @ data.qpos, s_ref, ref.t - ref.t[0]))
+            # the reference at the current stance angle (phase clock) or time
+            tau_ref = st.reference_time(np.array(data.qpos)[None], np.array([tau]))
+            qr, vr, ar = st.interp(tau_ref)
+            contacts = st.contacts(float(tau_ref[0]))
+            if feedforward is not None:
+                ctrl = feedforward(cdata, qr[0], vr[0], st.ctrl(tau_ref)[0])
+            elif fast.covers(contacts):  # the code path of `replay.batch`, with n = 1
+                raw = fast(Kinematics.from_data(cdata), qr, vr, ar, contacts, phase_row=row)[0]
+                ctrl = np.clip(raw, ctl.lo, ctl.hi)
+                fast_clipped += bool(np.any(ctrl != raw))
             else:
-                tau_ref = tau
-            qr, vr, ar = _interp(ref, tau_ref)
-            ph = phase or ref.phase_at(ref.t[0] + min(tau_ref, duration))
-            ctrl, _ = ctl(cdata, qr, vr, ar, ph.contacts, phase_row=row)
+                ctrl, _ = ctl(cdata, qr[0], vr[0], ar[0], contacts, phase_row=row)
+            qr = qr[0]
             if not np.all(np.isfinite(ctrl)) or np.max(np.abs(ctrl)) > _CTRL_ABSURD:
                 failure = (
                     f"controller torques diverged at t = {data.time:.4f} s"
@@ -453,7 +545,7 @@ def replay(
             step_start = data.time
             continue
         touchdowns.append((k, float(data.time - step_start), float(event.t - ref.t[0])))
-        hind = [s for s in event.contacts if s != landing][0]
+        hind = st.hind
         mujoco.mj_forward(m, data)
         try:
             record = apply_reset(
@@ -494,7 +586,9 @@ def replay(
         steps_completed=completed,
         fell=fell,
         failure=failure,
-        clipped_steps=ctl.clipped_steps,
+        clipped_steps=ctl.clipped_steps
+        + fast_clipped
+        + (feedforward.clipped_steps if feedforward is not None else 0),
         wall_time=0.0,
         options=options,
         model=biped.name,

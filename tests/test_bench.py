@@ -12,5 +12,7 @@ def test_bench_quick_reports_every_ratio():
     assert report["robustness"]["ratio"] > 0
     assert report["sweep_executor"]["speedup"] > 0
     assert report["outputs"]["render_fps"] > 0
+    assert report["cyclic"]["one_optimum_feasible"] and report["cyclic"]["one_optimum_V1_s"] > 0
     text = bench.format_table(report)
     assert "replay / raw mj_step" in text and "sweep speed-up" in text
+    assert "kaddar9 optimum" in text

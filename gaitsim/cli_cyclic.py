@@ -1,0 +1,359 @@
+"""CLI of the Kaddar, Aoustin & Chevallereau (2015) arm-swing study: optimal cyclic kaddar9 gaits.
+
+``gaitsim generate cyclic`` optimises one step (C_Gamma, eq. 11) for an arm mode and speed;
+``gaitsim sweep cyclic`` runs chains of them along the speed (Figs. 6, 13, 18) or along the
+shoulder spring k at one speed (Fig. 12), each point warm-started from its neighbour, with the
+MuJoCo physics verdict beside the optimiser's cost. Wired into the existing ``generate`` and
+``sweep`` groups by `add_generate` and `add_sweep` (gaitsim/cli_commands.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable, Mapping
+from typing import IO, Any
+
+import numpy as np
+
+from gaitsim.errors import ModelError
+
+__all__ = ["add_generate", "add_sweep", "arm_period", "chains", "resonant_springs"]
+
+ARMS = ("active", "bound", "passive")
+PAPER_TOP_SPEED = {"arms": 2.1, "bound": 1.65}  # m/s, the paper's highest speeds (§4)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.floating | np.integer | np.bool_):
+        return value.item()
+    return value
+
+
+def _positive(value: float | None, name: str, unit: str, *, zero: bool = False) -> None:
+    if value is None:
+        return
+    ok = np.isfinite(value) and (value >= 0 if zero else value > 0)
+    if not ok:
+        raise ModelError(
+            f"{name} must be a finite value {'>=' if zero else '>'} 0 {unit}, got {value}"
+        )
+
+
+def _check_common(args: argparse.Namespace) -> None:
+    if args.model != "kaddar9":
+        raise ModelError(f"cyclic gaits need --model kaddar9 (feet, arms), got {args.model!r}")
+    _positive(args.mu, "--mu", "", zero=True)
+    _positive(args.arm_limit, "--arm-limit", "deg")
+    if args.maxiter < 0:
+        raise ModelError(f"--maxiter must be >= 0 (0: no optimisation), got {args.maxiter}")
+
+
+# --- generate cyclic -----------------------------------------------------------------------------
+def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
+    from gaitsim.cli_commands import write_json_atomic
+    from gaitsim.gaits import cyclic
+
+    _check_common(args)
+    _positive(args.speed, "--speed", "m/s")
+    _positive(args.k, "--k", "N*m/rad", zero=True)
+    _positive(args.torque_limit, "--torque-limit", "N*m")
+    _positive(args.velocity_limit, "--velocity-limit", "rad/s")
+    if args.arms == "bound" and args.k:
+        raise ModelError("--arms bound has no shoulder joints: --k needs --arms active or passive")
+    if args.refine < 1:
+        raise ModelError(f"--refine must be >= 1, got {args.refine}")
+    problem = cyclic.problem_for(
+        args.arms,
+        speed=args.speed,
+        k=args.k,
+        mu=args.mu,
+        arm_limit_deg=args.arm_limit,
+        torque_limit=args.torque_limit,
+        velocity_limit=args.velocity_limit,
+    )
+    if args.maxiter == 0:  # the initial guess, evaluated: a quick look, not an optimum
+        from gaitsim.sweep import _evaluated
+
+        gait = _evaluated(problem, cyclic.initial_guess(problem))
+    else:
+        gait = cyclic.optimize(problem, maxiter=args.maxiter)
+    traj = gait.trajectory(refine=args.refine)
+    path = traj.save(args.output)
+    prov = traj.provenance
+    fine = prov.solver["fine_check"]
+    s = gait.solver
+    spring = f" k={args.k:g} N*m/rad" if args.arms != "bound" else ""
+    print(f"cyclic step of kaddar9[arms={args.arms}{spring}] V={args.speed:g} m/s", file=out)
+    print(f"  C_Gamma (eq. 11)         {gait.cost:.6g} N^2*m*s", file=out)
+    print(f"  C_Gamma on fine grid     {prov.costs['C_Gamma_fine']:.6g} N^2*m*s", file=out)
+    print(f"  step length d            {prov.parameters['d']:.4f} m", file=out)
+    print(f"  step duration T          {prov.parameters['T']:.4f} s", file=out)
+    print(f"  Tds/T                    {prov.parameters['Tds_over_T']:.4f}", file=out)
+    print(f"  max arm amplitude        {np.degrees(gait.arm_amplitude()):.2f} deg", file=out)
+    print(f"  feasible (nodes)         {gait.feasible}", file=out)
+    print(f"  worst margin (nodes)     {s['worst_margin']:.3g}", file=out)
+    failed = [k for k, v in fine["checks"].items() if not v["passed"]]
+    verdict = "passed" if fine["passed"] else "FAILED " + ",".join(failed)
+    print(f"  {f'fine-grid check (x{args.refine})':<24} {verdict}", file=out)
+    print(f"  solver                   {s['message']} ({s['iterations']} iterations)", file=out)
+    print(f"  wall time                {s['wall_time_s']:.2f} s", file=out)
+    print(f"wrote {path} (physics: gaitsim validate {path} --steps 10)", file=out)
+    if args.report:
+        report = {
+            "model": "kaddar9",
+            "arms": args.arms,
+            "k": args.k,
+            "speed": args.speed,
+            "C_Gamma": gait.cost,
+            "feasible": gait.feasible,
+            "fine_check_passed": fine["passed"],
+            "arm_amplitude_deg": float(np.degrees(gait.arm_amplitude())),
+            "variables": gait.variables,
+            "parameters": prov.parameters,
+            "costs": prov.costs,
+            "solver": prov.solver,
+        }
+        write_json_atomic(args.report, _jsonable(report))
+        print(f"wrote {args.report}", file=out)
+    return 0
+
+
+# --- sweep cyclic --------------------------------------------------------------------------------
+def chains(
+    arms: list[str],
+    ks: list[float],
+    speeds: list[float],
+    *,
+    k_scan: bool = False,
+    **extra: Any,
+) -> list[list[dict[str, Any]]]:
+    """The chains of a cyclic sweep, each point warm-started from the one before.
+
+    One chain per (arms, k) along increasing speed (bound only at k = 0), or with ``k_scan`` one
+    per arms along increasing k at the single speed. ``extra`` goes into every point.
+    """
+    plan = []
+    if k_scan:
+        for a in arms:
+            plan.append([{"arms": a, "k": k, "speed": speeds[0], **extra} for k in sorted(ks)])
+        return plan
+    for a in arms:
+        for k in ks:
+            if a == "bound" and k:
+                continue
+            plan.append([{"arms": a, "k": k, "speed": v, **extra} for v in sorted(speeds)])
+    return plan
+
+
+def resonant_springs(
+    period: Callable[[float], float], T: float, k_max: float, n_max: int = 12
+) -> list[tuple[int, float]]:
+    """The springs k_n at which 2T = n T_o(k) (eq. 23), from T_o(k) of eq. (22).
+
+    1/T_o^2 = (m g l + k) / (4 pi^2 I_s) is linear in k, so two evaluations of ``period`` fix it.
+    Returns (n, k_n) for the k_n in [0, k_max].
+    """
+    a = 1.0 / period(0.0) ** 2
+    slope = (1.0 / period(1.0) ** 2 - a) / 1.0
+    out = []
+    for n in range(1, n_max + 1):
+        k = ((n / (2.0 * T)) ** 2 - a) / slope
+        if 0.0 <= k <= k_max:
+            out.append((n, k))
+    return out
+
+
+def arm_period(k: float) -> float:
+    """T_o(k) of a kaddar9 arm (eq. 22), s."""
+    from gaitsim import models
+
+    return float(models.summary(models.load_model("kaddar9", arms="passive", k=k))["arm_period"])
+
+
+def _fmt(v: Any, spec: str, width: int) -> str:
+    if v is None or v == "" or (isinstance(v, float) and math.isnan(v)):
+        return f"{'-':>{width}}"
+    return f"{v:>{width}{spec}}"
+
+
+def _cmd_sweep(args: argparse.Namespace, out: IO[str]) -> int:
+    from gaitsim import sweep
+    from gaitsim.cli_commands import _sweep_options, parse_range
+
+    _check_common(args)
+    arms = [a.strip() for a in args.arms.split(",") if a.strip()]
+    bad = [a for a in arms if a not in ARMS]
+    if bad or not arms:
+        raise ModelError(f"--arms must be a comma list of {list(ARMS)}, got {args.arms!r}")
+    if args.replay_steps < 0:
+        raise ModelError(f"--replay-steps must be >= 0 (0: no replay), got {args.replay_steps}")
+    k_scan = args.k_scan is not None
+    if k_scan and args.k is not None:
+        raise ModelError("give either --k (chains along speed) or --k-scan (a chain along k)")
+    ks = parse_range(
+        args.k_scan if k_scan else (args.k or "0"), name="--k-scan" if k_scan else "--k"
+    )
+    speeds = parse_range(args.speeds or ("1.0" if k_scan else "0.6:2.2:0.1"), name="--speeds")
+    if min(ks) < 0 or not all(np.isfinite(ks)):
+        raise ModelError(f"k must be finite values >= 0 N*m/rad, got {min(ks)}")
+    if min(speeds) <= 0 or not all(np.isfinite(speeds)):
+        raise ModelError(f"--speeds must be finite values > 0 m/s, got {min(speeds)}")
+    if k_scan and len(speeds) != 1:
+        raise ModelError(f"--k-scan runs at a single speed, got --speeds {args.speeds!r}")
+    if k_scan and "bound" in arms:
+        raise ModelError("--k-scan needs shoulder springs: use --arms active and/or passive")
+    if not k_scan and "bound" in arms and any(ks):
+        if arms == ["bound"] and not any(k == 0 for k in ks):
+            raise ModelError("--arms bound has no shoulder joints: use --k 0 or other arm modes")
+        print("note: bound arms have no shoulder spring; bound runs at k = 0 only", file=out)
+    extra = {"mu": args.mu, "arm_limit_deg": args.arm_limit, "maxiter": args.maxiter}
+    extra["replay_steps"] = args.replay_steps
+    plan = chains(arms, ks, speeds, k_scan=k_scan, **extra)
+    rows = sweep.run_sweep("cyclic", plan, **_sweep_options(args))
+    _table(rows, out, k_scan=k_scan, replay_steps=args.replay_steps)
+    if k_scan:
+        _resonances(rows, ks, out)
+    else:
+        _summary(rows, out)
+    print(f"wrote {args.output} (points in {args.output}.points/)", file=out)
+    return 0
+
+
+def _table(rows: list[dict[str, Any]], out: IO[str], *, k_scan: bool, replay_steps: int) -> None:
+    head = (
+        f"{'arms':<8} {'k':>5} {'V m/s':>6} {'C_Gamma':>11} {'feas':<5} {'fine':<5}"
+        f" {'margin':>9} {'d m':>6} {'T s':>6} {'Tds/T':>6} {'arm deg':>7} {'it':>4} {'opt s':>6}"
+    )
+    if k_scan:
+        head += f" {'T_o s':>6} {'2T/T_o':>6}"
+    head += f"  physics ({replay_steps} steps)"
+    print(head, file=out)
+    for r in rows:
+        line = f"{r['arms']:<8} {r['k']:>5.2f} {r['speed']:>6.2f}"
+        if r["status"] != "ok":
+            print(f"{line} failed: {r['error']}", file=out)
+            continue
+        line += (
+            f" {r['C_Gamma']:>11.5g} {_yes(r['feasible']):<5} {_yes(r['fine_check_passed']):<5}"
+            f" {r['worst_margin']:>9.3g} {r['d']:>6.3f} {r['T']:>6.3f} {r['Tds_over_T']:>6.3f}"
+            f" {r['arm_amplitude_deg']:>7.2f} {r['iterations']:>4d} {r['wall_time_s']:>6.1f}"
+        )
+        if k_scan:
+            line += f" {_fmt(r['arm_period_s'], '.3f', 6)} {_fmt(r['stride_over_To'], '.2f', 6)}"
+        if r["replay_passed"] is None:
+            verdict = "not replayed"
+        elif r["replay_passed"]:
+            verdict = f"PASSED {r['replay_steps_completed']}/{replay_steps}"
+        else:
+            verdict = f"FAILED {r['replay_steps_completed']}/{replay_steps}: {r['replay_failure']}"
+        print(f"{line}  {verdict}", file=out)
+
+
+def _yes(flag: Any) -> str:
+    return "yes" if flag else "NO"
+
+
+def _summary(rows: list[dict[str, Any]], out: IO[str]) -> None:
+    print(
+        "\nhighest speed with a feasible optimum (paper: 2.1 m/s with arms, 1.65 m/s bound):",
+        file=out,
+    )
+    modes = dict.fromkeys((r["arms"], r["k"]) for r in rows)
+    for arms, k in modes:
+        curve = [r for r in rows if r["arms"] == arms and r["k"] == k and r["status"] == "ok"]
+        feasible = [r["speed"] for r in curve if r["feasible"]]
+        fine = [r["speed"] for r in curve if r["feasible"] and r["fine_check_passed"]]
+        physics = [r["speed"] for r in curve if r["replay_passed"]]
+        paper = PAPER_TOP_SPEED["bound" if arms == "bound" else "arms"]
+        label = f"{arms}" + ("" if arms == "bound" else f" k={k:g}")
+        print(
+            f"  {label:<16} feasible {_fmt(max(feasible, default=None), '.2f', 5)} m/s,"
+            f" also fine-grid {_fmt(max(fine, default=None), '.2f', 5)} m/s,"
+            f" survives the replay {_fmt(max(physics, default=None), '.2f', 5)} m/s"
+            f" (paper {paper} m/s; {len(feasible)}/{len(curve)} speeds feasible)",
+            file=out,
+        )
+
+
+def _resonances(rows: list[dict[str, Any]], ks: list[float], out: IO[str]) -> None:
+    ok = [r for r in rows if r["status"] == "ok"]
+    if not ok:
+        return
+    T = float(np.median([r["T"] for r in ok]))
+    marks = resonant_springs(arm_period, T, max(ks))
+    where = ", ".join(f"k{n} = {k:.2f}" for n, k in marks) or "none in the scanned range"
+    print(
+        f"\nresonances 2T = n T_o(k) (eq. 23) at the median T = {T:.3f} s: {where} N*m/rad"
+        " (paper: k1 = 4.8 N*m/rad at 1 m/s)",
+        file=out,
+    )
+    for arms in dict.fromkeys(r["arms"] for r in ok):
+        curve = [r for r in ok if r["arms"] == arms]
+        peak = max(curve, key=lambda r: r["arm_amplitude_deg"])
+        print(
+            f"  {arms}: largest arm amplitude {peak['arm_amplitude_deg']:.1f} deg at"
+            f" k = {peak['k']:g} (2T/T_o = {_fmt(peak['stride_over_To'], '.2f', 1)})",
+            file=out,
+        )
+
+
+# --- wiring --------------------------------------------------------------------------------------
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", default="kaddar9")
+    p.add_argument("--mu", type=float, default=0.7, help="friction coefficient of the floor")
+    p.add_argument("--arm-limit", type=float, default=60.0, help="max |q6|, |q7|, deg")
+    p.add_argument(
+        "--maxiter",
+        type=int,
+        default=200,
+        help="SLSQP iterations (0: evaluate the initial guess only)",
+    )
+
+
+def add_generate(gsub: argparse._SubParsersAction) -> None:
+    """Adds ``cyclic`` to the ``generate`` group."""
+    p = gsub.add_parser(
+        "cyclic", help="Kaddar et al. 2015 optimal cyclic kaddar9 step (C_Gamma, arm modes)"
+    )
+    _common(p)
+    p.add_argument("--arms", default="active", choices=list(ARMS))
+    p.add_argument("--k", type=float, default=0.0, help="shoulder spring, N*m/rad")
+    p.add_argument("--speed", type=float, default=1.0, help="walking speed V, m/s")
+    p.add_argument("--torque-limit", type=float, default=None, help="N*m")
+    p.add_argument("--velocity-limit", type=float, default=None, help="rad/s")
+    p.add_argument("--refine", type=int, default=10, help="fine-grid factor of the output")
+    p.add_argument("--report", default=None, help="JSON report file")
+    p.add_argument("-o", "--output", default="gait.npz")
+    p.set_defaults(func=_cmd_generate)
+
+
+def add_sweep(ssub: argparse._SubParsersAction) -> None:
+    """Adds ``cyclic`` to the ``sweep`` group."""
+    from gaitsim.cli_commands import _executor_arguments
+
+    p = ssub.add_parser(
+        "cyclic", help="C_Gamma versus speed per arm mode, or versus k (Kaddar Figs. 6, 12, 13, 18)"
+    )
+    _common(p)
+    p.add_argument("--arms", default="bound,active,passive", help="comma list of arm modes")
+    p.add_argument("--k", default=None, help="START:STOP:STEP or comma list, N*m/rad (default 0)")
+    p.add_argument(
+        "--speeds", default=None, help="START:STOP:STEP or comma list, m/s (default 0.6:2.2:0.1)"
+    )
+    p.add_argument(
+        "--k-scan",
+        default=None,
+        help="a chain along k at the single --speeds value (default 1.0), e.g. 0:20:0.5 (Fig. 12)",
+    )
+    p.add_argument(
+        "--replay-steps", type=int, default=10, help="MuJoCo replay steps per point (0: none)"
+    )
+    _executor_arguments(p, default_output="cyclic.csv")
+    p.set_defaults(func=_cmd_sweep)

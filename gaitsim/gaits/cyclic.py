@@ -1,0 +1,450 @@
+"""Optimal cyclic gaits of kaddar9: double support, toe impact, flat-foot single support (§3.2).
+
+`optimize` minimises the sthenic criterion C_Gamma (11) over the variables of Table 2 (27 with
+active arms, 19 with bound arms; passive arms add the 4 initial arm values of eq. (9), fixed by
+the cyclic conditions (10) as equality constraints) under the constraints (13)-(18), with SLSQP.
+Gradients are forward finite differences of one vectorised evaluation (all constraints at
+once); `check_gradient` compares them against central differences.
+
+`CyclicGait.trajectory` rebuilds the optimum on a grid ``refine`` times finer and `fine_check`
+re-checks it there with `gaitsim.checks` (a constraint met only at the optimiser's nodes is a
+known failure of other tools).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import mujoco
+import numpy as np
+import scipy.optimize
+
+from gaitsim import checks, models
+from gaitsim.errors import GaitsimError
+from gaitsim.gaits import kaddar_step as ks
+from gaitsim.gaits.cyclic_eval import Evaluation, Layout, StepProblem, evaluate
+from gaitsim.trajectory import Cyclic, Event, GaitTrajectory, Phase, Provenance
+
+__all__ = [
+    "CyclicGait",
+    "check_gradient",
+    "fine_check",
+    "initial_guess",
+    "optimize",
+    "problem_for",
+]
+
+_COST_SCALE = 1e-3
+
+
+def problem_for(
+    arms: str = "active",
+    *,
+    speed: float = 1.0,
+    k: float = 0.0,
+    mu: float = 0.7,
+    arm_limit_deg: float | None = 60.0,
+    torque_limit: float | None = None,
+    velocity_limit: float | None = None,
+) -> StepProblem:
+    """Builds the step problem for a kaddar9 variant at speed V (m/s)."""
+    if not np.isfinite(speed) or speed <= 0:
+        raise GaitsimError(f"speed must be a finite value > 0 m/s, got {speed!r}")
+    variant: dict[str, Any] = {"arms": arms}
+    if arms != "bound":
+        variant["k"] = float(k)
+    elif k:
+        raise GaitsimError("k needs shoulder joints: use --arms active or passive with --k")
+    biped = models.load_model("kaddar9", **variant)
+    return StepProblem(
+        biped,
+        float(speed),
+        mu=float(mu),
+        arm_limit=None if arm_limit_deg is None else float(np.deg2rad(arm_limit_deg)),
+        torque_limit=torque_limit,
+        velocity_limit=velocity_limit,
+    )
+
+
+def _stance(geo: ks.Geometry, hip: tuple[float, float]) -> tuple[float, float]:
+    """Shin and thigh angles (a1, a2) of a stance leg from its flat-foot ankle to ``hip``."""
+    z = np.zeros((1, 2))
+    cl = ks.leg_closure(geo, (np.array([hip]), z, z), (np.array([[0.0, geo.h_p]]), z, z))
+    return float(cl.a5[0]), float(cl.a4[0])
+
+
+def initial_guess(problem: StepProblem, *, d: float | None = None) -> np.ndarray:
+    """A walking-like start: the hip 0.80 m high, the stance leg swept under it at V.
+
+    The step length defaults to 0.45 m scaled as V^0.5 (longer steps at higher speed).
+    """
+    geo = ks.Geometry.kaddar9()
+    v_ = problem.speed
+    d = 0.45 * np.sqrt(v_) if d is None else d
+    d = float(np.clip(d, 0.3, 0.75))
+    back, front = -0.27 * d, 0.38 * d
+    height = 0.80 - 0.05 * max(0.0, d - 0.45) / 0.3
+    a1s, a2s = _stance(geo, (back, height))
+    a1e, a2e = _stance(geo, (front, height))
+    rate = v_ / 0.8
+    vals = {
+        "phi2@Tds": 0.4, "a1@Tds": a1s, "a2@Tds": a2s, "a3@Tds": 0.05,
+        "phi1d@Tds": 2.0, "phi2d@Tds": 3.0, "a1d@Tds": rate, "a2d@Tds": rate, "a3d@Tds": 0.0,
+        "phi2@T": -0.25, "a1@T": a1e, "a2@T": a2e, "a3@T": 0.05,
+        "phi2d@T": 2.0, "a1d@T": rate, "a2d@T": rate, "a3d@T": 0.0,
+        "d": d, "Tds/T": 0.2,
+        "a6@Tds": -0.2, "a7@Tds": 0.2, "a6d@Tds": 1.0, "a7d@Tds": -1.0,
+        "a6@T": 0.2, "a7@T": -0.2, "a6d@T": 0.0, "a7d@T": 0.0,
+        "a6@0": -0.2, "a7@0": 0.2, "a6d@0": 0.0, "a7d@0": 0.0,
+    }  # fmt: skip
+    return problem.layout.pack(vals)
+
+
+def _scales(layout: Layout) -> np.ndarray:
+    return np.array([5.0 if "d@" in n else 1.0 for n in layout.names])
+
+
+def _bounds(layout: Layout) -> list[tuple[float, float]]:
+    out = []
+    for n in layout.names:
+        if n == "d":
+            out.append((0.2, 1.0))
+        elif n == "Tds/T":
+            out.append((0.03, 0.6))
+        elif "d@" in n:
+            out.append((-20.0, 20.0))
+        else:
+            out.append((-1.5, 1.5))
+    return out
+
+
+class _Cache:
+    """One evaluation per point and its forward-difference Jacobian, shared by SLSQP's calls."""
+
+    def __init__(self, problem: StepProblem, scale: np.ndarray, step: float = 1e-6):
+        self.problem, self.scale, self.step = problem, scale, step
+        self.x: np.ndarray | None = None
+        self.ev: Evaluation | None = None
+        self.gx: np.ndarray | None = None
+        self.grad: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.evaluations = 0
+
+    def _eval(self, z: np.ndarray) -> Evaluation:
+        self.evaluations += 1
+        return evaluate(self.problem, z * self.scale)
+
+    def at(self, z: np.ndarray) -> Evaluation:
+        if self.x is None or not np.array_equal(z, self.x):
+            self.x, self.ev = np.array(z), self._eval(z)
+        return self.ev
+
+    def jac(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self.gx is None or not np.array_equal(z, self.gx):
+            base = self.at(z)
+            n = len(z)
+            gc = np.zeros(n)
+            gi = np.zeros((len(base.ineq), n))
+            ge = np.zeros((len(base.eq), n))
+            for j in range(n):
+                zp = np.array(z)
+                zp[j] += self.step
+                ev = self._eval(zp)
+                gc[j] = (ev.cost - base.cost) / self.step
+                gi[:, j] = (ev.ineq - base.ineq) / self.step
+                ge[:, j] = (ev.eq - base.eq) / self.step
+            self.gx, self.grad = np.array(z), (gc, gi, ge)
+        return self.grad
+
+
+@dataclasses.dataclass(frozen=True)
+class CyclicGait:
+    """An optimised cyclic step.
+
+    Attributes:
+        problem: the step problem.
+        x: optimal variables (`Layout` order).
+        evaluation: the evaluation at ``x`` (optimiser grid).
+        cost: C_Gamma (11), N^2*m*s.
+        feasible: every constraint holds at the nodes (worst scaled margin >= -tol).
+        solver: SLSQP report (status, message, iterations, evaluations, wall time).
+    """
+
+    problem: StepProblem
+    x: np.ndarray
+    evaluation: Evaluation
+    cost: float
+    feasible: bool
+    solver: Mapping[str, Any]
+
+    @property
+    def variables(self) -> dict[str, float]:
+        """The optimal variables by name (Table 2)."""
+        return self.problem.layout.unpack(self.x)
+
+    def arm_amplitude(self) -> float:
+        """Max |q6| over the step, rad (0 for bound arms)."""
+        if not self.problem.has_arms:
+            return 0.0
+        ev = self.evaluation
+        return float(np.max(np.abs(np.r_[ev.ds.qpos[:, 9], ev.ss.qpos[:, 9]])))
+
+    def trajectory(self, *, refine: int = 10) -> GaitTrajectory:
+        """The optimum as a `GaitTrajectory` sampled ``refine`` times finer than the optimiser."""
+        return to_trajectory(self, refine=refine)
+
+
+def optimize(
+    problem: StepProblem,
+    x0: np.ndarray | None = None,
+    *,
+    maxiter: int = 200,
+    ftol: float = 1e-7,
+    tol: float = 1e-6,
+) -> CyclicGait:
+    """Minimises C_Gamma for the problem from ``x0`` (default `initial_guess`) with SLSQP."""
+    layout = problem.layout
+    x0 = initial_guess(problem) if x0 is None else np.asarray(x0, float)
+    if x0.shape != (len(layout.names),):
+        raise GaitsimError(
+            f"x0 must have {len(layout.names)} values for arms={problem.arms!r}, got {x0.shape}"
+        )
+    scale = _scales(layout)
+    cache = _Cache(problem, scale)
+    bounds = [(lo / s, hi / s) for (lo, hi), s in zip(_bounds(layout), scale, strict=True)]
+    z0 = np.clip(x0 / scale, [b[0] for b in bounds], [b[1] for b in bounds])
+    cons = [
+        {
+            "type": "ineq",
+            "fun": lambda z: cache.at(z).ineq,
+            "jac": lambda z: cache.jac(z)[1],
+        }
+    ]
+    if problem.arms == "passive":
+        cons.append(
+            {"type": "eq", "fun": lambda z: cache.at(z).eq, "jac": lambda z: cache.jac(z)[2]}
+        )
+    wall = time.perf_counter()
+
+    def slsqp(start: np.ndarray):
+        return scipy.optimize.minimize(
+            lambda z: cache.at(z).cost * _COST_SCALE,
+            start,
+            jac=lambda z: cache.jac(z)[0] * _COST_SCALE,
+            bounds=bounds,
+            constraints=cons,
+            method="SLSQP",
+            options={"maxiter": maxiter, "ftol": ftol},
+        )
+
+    def violation(z: np.ndarray) -> float:
+        ev = cache.at(z)
+        return max(-float(np.min(ev.ineq, initial=0.0)), float(np.max(np.abs(ev.eq), initial=0.0)))
+
+    stages = []
+    if problem.dense_clearance:
+        # stage 1: swing clearance at the nodes only (a much easier start), then the dense grid
+        coarse = optimize(dataclasses.replace(problem, dense_clearance=False), x0,
+                          maxiter=maxiter, ftol=ftol, tol=tol)  # fmt: skip
+        stages.append(dict(coarse.solver))
+        z0 = np.clip(coarse.x / scale, [b[0] for b in bounds], [b[1] for b in bounds])
+    res = slsqp(z0)
+    restored = False
+    if violation(res.x) > tol or res.status != 0:
+        # feasibility restoration: least squares of the violations, then SLSQP again from there
+        restored = True
+        lo, hi = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+
+        def residual(z: np.ndarray) -> np.ndarray:
+            ev = cache.at(z)
+            return np.r_[np.minimum(ev.ineq, 0.0), ev.eq]
+
+        start = z0 if violation(z0) < violation(res.x) else res.x
+        fea = scipy.optimize.least_squares(residual, np.clip(start, lo, hi), bounds=(lo, hi),
+                                           max_nfev=60 * len(z0))  # fmt: skip
+        res2 = slsqp(fea.x)
+        if violation(res2.x) <= tol or violation(res2.x) < violation(res.x):
+            res = res2
+    wall = time.perf_counter() - wall
+    x = res.x * scale
+    ev = evaluate(problem, x)
+    worst = float(np.min(ev.ineq)) if ev.ineq.size else 0.0
+    eq = float(np.max(np.abs(ev.eq))) if ev.eq.size else 0.0
+    feasible = worst >= -tol and eq <= 1e-5
+    solver = {
+        "method": "SLSQP",
+        "gradients": "forward finite differences (step 1e-6 in scaled variables)",
+        "status": int(res.status),
+        "message": str(res.message),
+        "success": bool(res.success),
+        "iterations": int(res.nit),
+        "evaluations": int(cache.evaluations),
+        "wall_time_s": wall,
+        "feasibility_restoration": restored,
+        "stages": stages,
+        "worst_margin": worst,
+        "worst_equality": eq,
+        "worst_by_group": ev.worst(),
+        "n_variables": len(layout.names),
+        "n_inequalities": int(ev.ineq.size),
+        "n_equalities": int(ev.eq.size),
+    }
+    return CyclicGait(problem, x, ev, ev.cost, feasible, solver)
+
+
+def check_gradient(problem: StepProblem, x: np.ndarray, *, step: float = 1e-6) -> float:
+    """Max relative difference of the forward-difference cost gradient against central ones."""
+    scale = _scales(problem.layout)
+    cache = _Cache(problem, scale, step)
+    z = np.asarray(x, float) / scale
+    forward = cache.jac(z)[0]
+    central = np.zeros_like(forward)
+    h = 1e-5
+    for j in range(len(z)):
+        zp, zm = np.array(z), np.array(z)
+        zp[j] += h
+        zm[j] -= h
+        central[j] = (evaluate(problem, zp * scale).cost - evaluate(problem, zm * scale).cost) / (
+            2 * h
+        )
+    return float(np.max(np.abs(forward - central)) / max(np.max(np.abs(central)), 1e-12))
+
+
+# --- output ------------------------------------------------------------------------------------
+_SPLIT = 1e-6  # s between the pre- and post-impact samples (times must increase strictly)
+
+
+def to_trajectory(gait: CyclicGait, *, refine: int = 10) -> GaitTrajectory:
+    """Samples the optimum ``refine`` times finer than the optimiser's grid, with its torques."""
+    problem = gait.problem
+    biped = problem.biped
+    ev = evaluate(problem, gait.x, refine=refine) if refine != 1 else gait.evaluation
+    ds, ss = ev.ds, ev.ss
+    t = np.r_[ds.t, ss.t + _SPLIT]
+    t[len(ds.t) :] = np.maximum(t[len(ds.t) :], ds.t[-1] + _SPLIT)
+    t[-1] = ev.T  # the last sample ends the step
+    n_ds, n_ss = len(ds.t), len(ss.t)
+    zeros = np.zeros(n_ds + n_ss)
+    forces = {
+        "left_heel": np.column_stack([np.r_[ev.forces_ds[:, 0], ev.forces_ss[:, 0]],
+                                      np.r_[ev.forces_ds[:, 1], ev.forces_ss[:, 1]]]),
+        "left_toe": np.column_stack([zeros, np.r_[np.zeros(n_ds), ev.forces_ss[:, 2]]]),
+        "right_toe": np.column_stack([np.r_[ev.forces_ds[:, 2], np.zeros(n_ss)],
+                                      np.r_[ev.forces_ds[:, 3], np.zeros(n_ss)]]),
+    }  # fmt: skip
+    imp = ev.impact
+    event = Event(
+        kind="impact",
+        t=float(ds.t[-1]),
+        contacts=("left_heel", "left_toe", "right_heel", "right_toe"),
+        data={
+            "qvel_minus": ds.qvel[-1],
+            "qvel_plus": imp.qvel_after,
+            "impulse_left_heel": imp.impulses[0],
+            "impulse_left_toe": imp.impulses[1],
+        },
+    )
+    takeoff = Event(kind="takeoff", t=float(ds.t[-1]), contacts=("right_heel", "right_toe"))
+    fine = fine_check(gait, ev)
+    solver = dict(gait.solver)
+    solver["fine_check"] = fine
+    return GaitTrajectory.from_biped(
+        biped,
+        t=t,
+        qpos=np.r_[ds.qpos, ss.qpos],
+        qvel=np.r_[ds.qvel, ss.qvel],
+        qacc=np.r_[ds.qacc, ss.qacc],
+        ctrl=np.r_[ev.ctrl_ds, ev.ctrl_ss],
+        phases=(
+            Phase(0.0, float(ds.t[-1]), "double_support", ("left_heel", "right_toe")),
+            Phase(float(ds.t[-1]), float(ev.T), "single_support", ("left_heel", "left_toe")),
+        ),
+        events=(event, takeoff),
+        contact_forces=forces,
+        cyclic=Cyclic(advance_x=float(ev.d)),
+        provenance=Provenance(
+            generator="cyclic",
+            parameters={
+                "model": "kaddar9",
+                "arms": problem.arms,
+                "k": float(biped.variant.get("k", 0.0)),
+                "speed": problem.speed,
+                "mu": problem.mu,
+                "arm_limit_rad": problem.arm_limit,
+                "variables": gait.variables,
+                "d": float(ev.d),
+                "T": float(ev.T),
+                "Tds_over_T": float(ev.T_ds / ev.T),
+                "refine": refine,
+            },
+            costs={"C_Gamma": float(gait.cost), "C_Gamma_fine": float(ev.cost)},
+            solver=solver,
+        ),
+    )
+
+
+def _swing_heights(problem: StepProblem, ss: Any) -> np.ndarray:
+    """Lowest of the swing heel and toe, (N,), by MuJoCo forward kinematics of the samples."""
+    biped = problem.biped
+    data = mujoco.MjData(biped.model)
+    ids = [biped.model.site(s).id for s in ("right_heel", "right_toe")]
+    out = np.zeros(len(ss.qpos))
+    for i, q in enumerate(ss.qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(biped.model, data)
+        out[i] = data.site_xpos[ids, 2].min()
+    return out
+
+
+def fine_check(gait: CyclicGait, fine: Evaluation) -> dict[str, Any]:
+    """Re-checks the optimum on a finer grid with `gaitsim.checks`; reports the worst margins.
+
+    Returns JSON data: per check its pass/fail and worst margin (N, N*s, m or m/s), and the
+    worst scaled margin of each optimiser constraint group on the fine grid.
+    """
+    problem = gait.problem
+    mu = problem.mu
+    ds, ss = fine.ds, fine.ss
+    res: list[checks.CheckResult] = []
+    fd = fine.forces_ds
+    res.append(checks.friction_cone(ds.t, fd[:, 0:2], mu=mu, source="reference",
+                                    contact="left_heel"))  # fmt: skip
+    res.append(checks.friction_cone(ds.t, fd[:, 2:4], mu=mu, source="reference",
+                                    contact="right_toe"))  # fmt: skip
+    res.append(checks.unilateral(ds.t, fd[:, 1], source="reference", contact="left_heel"))
+    res.append(checks.unilateral(ds.t, fd[:, 3], source="reference", contact="right_toe"))
+    fs = fine.forces_ss
+    total = np.column_stack([fs[:, 0], fs[:, 1] + fs[:, 2]])
+    res.append(checks.friction_cone(ss.t, total, mu=mu, source="reference", contact="left_foot"))
+    geo = ks.Geometry.kaddar9()
+    zmp = (fs[:, 1] * (-geo.l_p) + fs[:, 2] * geo.l_d) / np.maximum(total[:, 1], 1e-12)
+    res.append(
+        checks.zmp(ss.t, zmp, np.zeros(len(zmp)), heel=geo.l_p, toe=geo.l_d, source="reference")
+    )
+    imp = {f"impulse_{s}": fine.impact.impulses[i] for i, s in enumerate(("left_heel", "left_toe"))}
+    res.append(checks.impulsive_unilateral(fine.T_ds, imp, source="reference", tol=1e-9))
+    res.append(checks.impulsive_friction(fine.T_ds, imp, mu=mu, source="reference", tol=1e-9))
+    g = fine.groups
+    takeoff_v = float(np.min(fine.ineq[g["takeoff"]])) * 0.1
+    res.append(checks.takeoff(fine.T_ds, takeoff_v, source="reference", tol=1e-9,
+                              contact="right_heel,right_toe"))  # fmt: skip
+    heights = _swing_heights(problem, ss)
+    res.append(checks.clearance(ss.t[1:-1], heights[1:-1], source="reference",
+                                contact="right_heel,right_toe"))  # fmt: skip
+    out = {"refine": int(len(ss.t) // max(len(gait.evaluation.ss.t) - 1, 1)), "checks": {}}
+    for r in res:
+        key = r.name
+        while key in out["checks"]:
+            key += "'"
+        out["checks"][key] = {
+            k: v
+            for k, v in r.to_json().items()
+            if k in ("passed", "margin", "worst", "unit", "detail")
+        }
+    out["passed"] = all(r.passed for r in res)
+    out["worst_by_group"] = fine.worst()
+    out["cost_fine"] = float(fine.cost)
+    out["cost_nodes"] = float(gait.cost)
+    return out

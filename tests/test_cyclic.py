@@ -1,0 +1,212 @@
+"""Kaddar cyclic gaits: cubics, closures, impact, Appendix A split, passive arms, optima."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from gaitsim import dynamics
+from gaitsim.gaits import cyclic, cyclic_eval
+from gaitsim.gaits import kaddar_step as ks
+
+
+@pytest.fixture(scope="module")
+def active_gait():
+    return cyclic.optimize(cyclic.problem_for("active", speed=1.0))
+
+
+@pytest.fixture(scope="module")
+def bound_gait():
+    return cyclic.optimize(cyclic.problem_for("bound", speed=1.0))
+
+
+def test_hermite_boundary_conditions():
+    p0, v0, p1, v1 = (
+        np.array([0.1, -2.0]),
+        np.array([1.5, 0.0]),
+        np.array([-0.3, 1.0]),
+        np.array([0.2, -4.0]),
+    )
+    t = np.linspace(0, 0.7, 71)
+    q, qd, qdd = ks.hermite(t, 0.7, p0, v0, p1, v1)
+    np.testing.assert_allclose(q[0], p0, atol=1e-15)
+    np.testing.assert_allclose(q[-1], p1, atol=1e-14)
+    np.testing.assert_allclose(qd[0], v0, atol=1e-14)
+    np.testing.assert_allclose(qd[-1], v1, atol=1e-13)
+    # derivatives are those of the cubic (7): central differences agree
+    h = 1e-6
+    qp, qdp, _ = ks.hermite(t + h, 0.7, p0, v0, p1, v1)
+    qm, qdm, _ = ks.hermite(t - h, 0.7, p0, v0, p1, v1)
+    np.testing.assert_allclose((qp - qm) / (2 * h), qd, atol=1e-7)
+    np.testing.assert_allclose((qdp - qdm) / (2 * h), qdd, atol=1e-6)
+    np.testing.assert_allclose(np.diff(qdd, 2, axis=0), 0.0, atol=1e-10)  # qdd is linear
+
+
+def _contact_state(biped, q, v, a, sites):
+    data = mujoco.MjData(biped.model)
+    data.qpos[:], data.qvel[:] = q, v
+    mujoco.mj_forward(biped.model, data)
+    pos = np.array([data.site(s).xpos[[0, 2]] for s in sites])
+    vel = dynamics.contact_velocity(biped, data, sites)
+    acc = dynamics.contact_jacobian(biped, data, sites) @ a
+    acc += dynamics.contact_jacobian_dot_qvel(biped, data, sites)
+    return pos, vel, acc
+
+
+@pytest.mark.parametrize("arms", ["active", "bound", "passive"])
+def test_closed_chains_phase_continuity_and_cyclicity(arms):
+    problem = cyclic.problem_for(arms, speed=1.0)
+    biped = problem.biped
+    ds, ss, impact, info = cyclic_eval.motion(problem, cyclic.initial_guess(problem))
+    d = info["d"]
+    # double support: front heel and rear toe pinned (positions, velocities, accelerations)
+    for q, v, a in zip(ds.qpos, ds.qvel, ds.qacc, strict=True):
+        pos, vel, acc = _contact_state(biped, q, v, a, ("left_heel", "right_toe"))
+        np.testing.assert_allclose(pos, [[-0.072, 0.0], [0.135 - d, 0.0]], atol=1e-12)
+        assert np.abs(vel).max() < 1e-12 and np.abs(acc).max() < 1e-9
+    # single support: foot 1 flat on the same heel point
+    for q, v, a in zip(ss.qpos, ss.qvel, ss.qacc, strict=True):
+        pos, vel, acc = _contact_state(biped, q, v, a, ("left_heel", "left_toe"))
+        np.testing.assert_allclose(pos, [[-0.072, 0.0], [0.135, 0.0]], atol=1e-12)
+        assert np.abs(vel).max() < 1e-12 and np.abs(acc).max() < 1e-9
+    # phases join: same configuration at T_ds, post-impact velocity starts the single support
+    np.testing.assert_allclose(ss.qpos[0], ds.qpos[-1], atol=1e-12)
+    np.testing.assert_allclose(ss.qvel[0], impact.qvel_after, atol=1e-12)
+    # impactless heel landing at T, d ahead of the previous heel, zero velocity
+    pos, vel, _ = _contact_state(biped, ss.qpos[-1], ss.qvel[-1], ss.qacc[-1], ("right_heel",))
+    np.testing.assert_allclose(pos[0], [d - 0.072, 0.0], atol=1e-12)
+    assert np.abs(vel).max() < 1e-12
+    # cyclicity: the relabelled end state is the start state, one step ahead
+    q_next = biped.mirror(ss.qpos[-1])
+    q_next[0] -= d
+    if arms != "passive":  # passive arms: (10) is an equality constraint of the optimiser
+        np.testing.assert_allclose(q_next, ds.qpos[0], atol=1e-12)
+        np.testing.assert_allclose(biped.mirror(ss.qvel[-1]), ds.qvel[0], atol=1e-12)
+    else:
+        np.testing.assert_allclose(q_next[:9], ds.qpos[0, :9], atol=1e-12)
+
+
+def test_toe_impact_model_residual_and_flat_foot():
+    problem = cyclic.problem_for("active", speed=1.0)
+    biped = problem.biped
+    ds, ss, impact, _ = cyclic_eval.motion(problem, cyclic.initial_guess(problem))
+    data = mujoco.MjData(biped.model)
+    data.qpos[:] = ds.qpos[-1]
+    mujoco.mj_forward(biped.model, data)
+    m = dynamics.mass_matrix(biped, data)
+    jac = dynamics.contact_jacobian(biped, data, ("left_heel", "left_toe"))
+    lam = impact.impulses.ravel()  # (I_x, I_z) heel, toe
+    # (3): D (x+ - x-) = J1^T I1 ; (4): J1 x+ = 0
+    np.testing.assert_allclose(m @ (impact.qvel_after - ds.qvel[-1]), jac.T @ lam, atol=1e-10)
+    assert np.abs(jac @ impact.qvel_after).max() < 1e-12
+    # the rear foot leaves: its points move (the optimiser requires upward, (15))
+    assert np.abs(dynamics.contact_jacobian(biped, data, ("right_toe",)) @ impact.qvel_after).max()
+
+
+def test_appendix_a_split_minimises_torques_brute_force():
+    problem = cyclic.problem_for("active", speed=1.0)
+    biped = problem.biped
+    ds, *_ = cyclic_eval.motion(problem, cyclic.initial_guess(problem))
+    terms = cyclic_eval._terms(biped)
+    mm, h, jac = terms.at(ds.qpos, ds.qvel, ("left_heel", "right_toe"))
+    ctrl, forces, margins = cyclic_eval._ds_torques(problem, mm, h, jac, ds.qacc)
+    b = biped.actuation_matrix
+    checked = 0
+    for i in range(len(ds.t)):
+        # every r2x gives a solution of (1); scan it and keep the feasible minimum of Gamma^T Gamma
+        f = mm[i] @ ds.qacc[i] + h[i]
+        best = np.inf
+        for r2x in np.linspace(forces[i, 2] - 200, forces[i, 2] + 200, 4001):
+            g = np.hstack([b, jac[i].T[:, [0, 1, 3]]])
+            sol = np.linalg.solve(g, f - jac[i].T[:, 2] * r2x)
+            tau, (r1x, r1z, r2z) = sol[:8], sol[8:]
+            mu = problem.mu
+            if mu * r1z >= abs(r1x) and mu * r2z >= abs(r2x):
+                best = min(best, tau @ tau)
+        # the residual of (1) with the chosen split is zero
+        lhs = b @ ctrl[i] + jac[i].T @ forces[i]
+        np.testing.assert_allclose(lhs, f, atol=1e-8)
+        if np.isfinite(best):
+            checked += 1
+            assert ctrl[i] @ ctrl[i] <= best * (1 + 1e-6) + 1e-9
+            assert margins[i].min() >= -1e-9
+    assert checked > 0
+
+
+def test_optimum_active_below_bound_at_1ms(active_gait, bound_gait):
+    assert active_gait.feasible and bound_gait.feasible
+    assert len(active_gait.x) == 27 and len(bound_gait.x) == 19
+    assert active_gait.cost < bound_gait.cost
+    assert 0.2 < active_gait.variables["d"] < 1.0
+
+
+def test_optimum_passes_fine_grid_recheck(active_gait):
+    traj = active_gait.trajectory(refine=10)
+    fine = traj.provenance.solver["fine_check"]
+    failed = [k for k, v in fine["checks"].items() if not v["passed"]]
+    assert fine["passed"], failed
+    assert fine["refine"] == 10
+    # the cost on the fine grid agrees with the nodes' Simpson rule
+    assert abs(fine["cost_fine"] - active_gait.cost) < 0.01 * active_gait.cost
+    # the trajectory carries torques, reactions, the impact event and the cyclic relabelling
+    assert traj.cyclic.advance_x == pytest.approx(active_gait.variables["d"])
+    assert [e.kind for e in traj.events] == ["impact", "takeoff"]
+    assert traj.provenance.costs["C_Gamma"] == pytest.approx(active_gait.cost)
+
+
+def test_passive_arms_zero_shoulder_torque_and_cyclic_conditions():
+    import scipy.optimize
+
+    problem = cyclic.problem_for("passive", speed=1.0, k=4.8)
+    biped = problem.biped
+    assert biped.nu == 6  # no shoulder actuators: Gamma has only the locomotor torques
+    x = cyclic.initial_guess(problem)
+    names = problem.layout.names
+    arm = [names.index(n) for n in ("a6@0", "a7@0", "a6d@0", "a7d@0")]
+
+    def residual(z):
+        xx = x.copy()
+        xx[arm] = z
+        return cyclic_eval.evaluate(problem, xx).eq
+
+    # the periodic passive arm motion (10) for this locomotor motion: 4 equations, 4 unknowns
+    sol = scipy.optimize.root(residual, x[arm], tol=1e-12)
+    assert sol.success
+    x[arm] = sol.x
+    ev = cyclic_eval.evaluate(problem, x)
+    assert np.abs(ev.eq).max() < 1e-9
+    np.testing.assert_allclose(ev.ds.qpos[0, 9:], ev.ss.qpos[-1, [10, 9]], atol=1e-9)
+    # eq. (9): the shoulder rows of (1) hold with zero torque along both phases
+    terms = cyclic_eval._terms(biped)
+    for ph in (ev.ds, ev.ss):
+        mm, h, _ = terms.at(ph.qpos, ph.qvel, ())
+        arm_rows = np.einsum("nij,nj->ni", mm, ph.qacc)[:, 9:] + h[:, 9:]
+        assert np.abs(arm_rows).max() < 1e-8
+    # the arms swing: eq. (9) is integrated (RK4), not held still
+    assert np.ptp(np.r_[ev.ds.qpos[:, 9], ev.ss.qpos[:, 9]]) > 0.01
+
+
+def test_replay_of_active_optimum(active_gait):
+    """The optimum in MuJoCo: its reference checks hold; physics does not hold every check.
+
+    Measured (see the model card): under computed torque the run diverges in the first double
+    support (the soft front-heel contact unloads while the rigid-contact solve still pins it);
+    under feedforward-plus-PD the biped walks several steps with swing-foot scuffing and slip,
+    then falls. This test pins what holds: the reference passes every model-based check, and the
+    feedforward replay completes whole steps (double support, toe impact, single support, heel
+    landing) before any failure.
+    """
+    from replay.sim import replay
+
+    traj = active_gait.trajectory(refine=10)
+    res = replay(traj, steps=3, controller="feedforward")
+    reference = [c for c in res.checks if c.source == "reference"]
+    assert reference and all(c.passed for c in reference), [
+        (c.name, c.detail, c.margin) for c in reference if not c.passed
+    ]
+    assert res.steps_completed >= 1
+    assert res.report()["options"]["controller"] == "feedforward"
+    ct = replay(traj, steps=1)
+    assert ct.report()["options"]["controller"] == "computed-torque"
+    assert isinstance(ct.passed, bool) and (ct.passed or ct.failure)

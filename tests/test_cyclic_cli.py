@@ -1,0 +1,194 @@
+"""``gaitsim generate cyclic`` and ``gaitsim sweep cyclic`` (Kaddar et al. 2015 arm modes).
+
+The fast tests run with ``--maxiter 0``: the real start point is evaluated without SLSQP (one
+optimisation takes tens of seconds; tests/test_cyclic.py optimises for real). Everything else
+(problem, evaluation, fine-grid check, trajectory file, MuJoCo replay, sweep store, resume) is
+the shipped code path. The CLI with the optimiser end to end is the ``slow`` test.
+"""
+
+import csv
+import io
+import subprocess
+import sys
+
+import pytest
+
+from gaitsim import cli, sweep
+from gaitsim.cli_cyclic import resonant_springs
+from gaitsim.gaits import cyclic
+from gaitsim.trajectory import GaitTrajectory
+
+
+@pytest.fixture
+def solve_calls(monkeypatch):
+    """Records every call of `sweep.solve_cyclic` (passed through to the real function)."""
+    calls = []
+    real = sweep.solve_cyclic
+
+    def spy(*args, **kwargs):
+        calls.append((args, kwargs))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sweep, "solve_cyclic", spy)
+    return calls
+
+
+def _main(argv):
+    out = io.StringIO()
+    return cli.main(argv, out=out), out.getvalue()
+
+
+def test_generate_cyclic_writes_a_loadable_trajectory(tmp_path):
+    path = tmp_path / "gait.npz"
+    code, text = _main(
+        [
+            "generate",
+            "cyclic",
+            "--arms",
+            "bound",
+            "--speed",
+            "1.0",
+            "--maxiter",
+            "0",
+            "-o",
+            str(path),
+            "--report",
+            str(tmp_path / "r.json"),
+        ]  # fmt: skip
+    )
+    assert code == 0, text
+    for word in ("C_Gamma", "Tds/T", "feasible", "fine-grid check", "worst margin", "wall time"):
+        assert word in text
+    traj = GaitTrajectory.load(path)
+    assert traj.model == "kaddar9" and traj.provenance.generator == "cyclic"
+    assert traj.provenance.parameters["arms"] == "bound"
+    assert "passed" in traj.provenance.solver["fine_check"]
+    assert (tmp_path / "r.json").exists()
+
+
+def test_generate_cyclic_maxiter_0_evaluates_the_initial_guess(tmp_path):
+    code, text = _main(
+        ["generate", "cyclic", "--arms", "active", "--maxiter", "0", "-o", str(tmp_path / "g.npz")]
+    )
+    assert code == 0, text
+    assert "not optimised" in text and "0 iterations" in text
+    traj = GaitTrajectory.load(tmp_path / "g.npz")
+    problem = cyclic.problem_for("active", speed=1.0)
+    x0 = problem.layout.unpack(cyclic.initial_guess(problem))
+    assert traj.provenance.parameters["d"] == pytest.approx(x0["d"])
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--model", "aoustin7"], "--model kaddar9"),
+        (["--arms", "bound", "--k", "4.8"], "--arms bound has no shoulder joints"),
+        (["--speed", "-1"], "--speed must be a finite value > 0 m/s"),
+    ],
+)
+def test_generate_cyclic_bad_input_is_one_line_exit_2(argv, message, tmp_path, capsys):
+    code = cli.main(["generate", "cyclic", *argv, "-o", str(tmp_path / "g.npz")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("gaitsim: error:") and message in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "g.npz").exists()
+
+
+def test_sweep_cyclic_rows_hold_cost_and_replay_verdict_and_resume_recomputes_nothing(
+    solve_calls, tmp_path
+):
+    out = tmp_path / "c.csv"
+    argv = ["sweep", "cyclic", "--arms", "bound", "--speeds", "0.9,1.0", "--replay-steps", "1",
+            "--maxiter", "0", "--executor", "serial", "-o", str(out)]  # fmt: skip
+    code, text = _main(argv)
+    assert code == 0, text
+    assert "highest speed with a feasible optimum" in text and "physics (1 steps)" in text
+    rows = list(csv.DictReader(out.open()))
+    assert [float(r["speed"]) for r in rows] == [0.9, 1.0]
+    for r in rows:
+        assert r["status"] == "ok" and float(r["C_Gamma"]) > 0
+        assert r["replay_passed"] in ("True", "False") and r["replay_steps_completed"] != ""
+        assert r["fine_check_passed"] in ("True", "False")
+    assert len(solve_calls) == 2
+    store = sorted((tmp_path / "c.csv.points").glob("*.json"))
+    before = {p.name: p.read_text() for p in store}
+    calls = len(solve_calls)
+    code, text = _main([*argv, "--resume"])
+    assert code == 0, text
+    assert len(solve_calls) == calls  # nothing recomputed
+    assert {p.name: p.read_text() for p in store} == before
+    assert len(list(csv.DictReader(out.open()))) == 2
+
+
+def test_sweep_cyclic_k_scan_prints_arm_period_and_resonances(tmp_path):
+    code, text = _main(
+        [
+            "sweep",
+            "cyclic",
+            "--arms",
+            "active",
+            "--k-scan",
+            "0,4.8",
+            "--replay-steps",
+            "0",
+            "--maxiter",
+            "0",
+            "--executor",
+            "serial",
+            "-o",
+            str(tmp_path / "k.csv"),
+        ]  # fmt: skip
+    )
+    assert code == 0, text
+    assert "T_o s" in text and "2T/T_o" in text and "2T = n T_o(k)" in text
+    rows = sweep.load_rows(tmp_path / "k.csv")
+    assert sorted(r["k"] for r in rows) == [0.0, 4.8]
+    assert all(r["replay_passed"] is None for r in rows)
+    assert rows[0]["arm_period_s"] != rows[1]["arm_period_s"]
+
+
+def test_sweep_cyclic_bad_input_exit_2(tmp_path, capsys):
+    for argv in (
+        ["--arms", "bound,nope"],
+        ["--arms", "bound", "--k", "4.8"],
+        ["--arms", "active", "--speeds=-1,1"],
+        ["--arms", "active", "--k-scan", "0:5:1", "--speeds", "1,1.2"],
+        ["--arms", "bound", "--k-scan", "0:5:1"],
+        ["--arms", "active", "--replay-steps", "-1"],
+    ):
+        code = cli.main(["sweep", "cyclic", *argv, "-o", str(tmp_path / "x.csv")])
+        err = capsys.readouterr().err
+        assert code == 2, argv
+        assert err.count("\n") == 1 and "Traceback" not in err, err
+
+
+def test_resonant_springs_solve_eq_23():
+    from gaitsim.cli_cyclic import arm_period
+
+    for n, k in resonant_springs(arm_period, 0.55, 40.0):
+        assert n * arm_period(k) == pytest.approx(2 * 0.55, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_generate_cyclic_end_to_end_with_the_real_optimiser(tmp_path):
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gaitsim",
+            "generate",
+            "cyclic",
+            "--arms",
+            "bound",
+            "--speed",
+            "1.0",
+            "-o",
+            str(tmp_path / "g.npz"),
+        ],  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert res.returncode == 0, res.stderr
+    assert GaitTrajectory.load(tmp_path / "g.npz").provenance.costs["C_Gamma"] > 0
