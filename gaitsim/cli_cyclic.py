@@ -16,24 +16,13 @@ from typing import IO, Any
 
 import numpy as np
 
+from gaitsim.cli_roussel import _jsonable
 from gaitsim.errors import ModelError
 
 __all__ = ["add_generate", "add_sweep", "arm_period", "chains", "resonant_springs"]
 
 ARMS = ("active", "bound", "passive")
 PAPER_TOP_SPEED = {"arms": 2.1, "bound": 1.65}  # m/s, the paper's highest speeds (§4)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.floating | np.integer | np.bool_):
-        return value.item()
-    return value
 
 
 def _positive(value: float | None, name: str, unit: str, *, zero: bool = False) -> None:
@@ -233,7 +222,7 @@ def _table(rows: list[dict[str, Any]], out: IO[str], *, k_scan: bool, replay_ste
     )
     if k_scan:
         head += f" {'T_o s':>6} {'2T/T_o':>6}"
-    head += f"  physics ({replay_steps} steps)"
+    head += f"  physics ({replay_steps} steps): computed torque | feedforward"
     print(head, file=out)
     for r in rows:
         line = f"{r['arms']:<8} {r['k']:>5.2f} {r['speed']:>6.2f}"
@@ -247,13 +236,19 @@ def _table(rows: list[dict[str, Any]], out: IO[str], *, k_scan: bool, replay_ste
         )
         if k_scan:
             line += f" {_fmt(r['arm_period_s'], '.3f', 6)} {_fmt(r['stride_over_To'], '.2f', 6)}"
-        if r["replay_passed"] is None:
-            verdict = "not replayed"
-        elif r["replay_passed"]:
-            verdict = f"PASSED {r['replay_steps_completed']}/{replay_steps}"
-        else:
-            verdict = f"FAILED {r['replay_steps_completed']}/{replay_steps}: {r['replay_failure']}"
+        verdict = _verdict(r, "replay", replay_steps)
+        if r.get("replay_ff_passed") is not None:
+            verdict += f" | feedforward {_verdict(r, 'replay_ff', replay_steps)}"
         print(f"{line}  {verdict}", file=out)
+
+
+def _verdict(r: Mapping[str, Any], prefix: str, steps: int) -> str:
+    if r.get(f"{prefix}_passed") is None:
+        return "not replayed"
+    done = r[f"{prefix}_steps_completed"]
+    if r[f"{prefix}_passed"]:
+        return f"PASSED {done}/{steps}"
+    return f"FAILED {done}/{steps}: {r[f'{prefix}_failure']}"
 
 
 def _yes(flag: Any) -> str:

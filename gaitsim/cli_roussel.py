@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Mapping
 from typing import IO
 
 import numpy as np
@@ -46,8 +47,9 @@ def _cmd_compare(args: argparse.Namespace, out: IO[str] | None = None) -> int:
 
 
 def _jsonable(value: object) -> object:
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
+    """JSON data from nested mappings, sequences and numpy values (shared by the CLIs)."""
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [_jsonable(v) for v in value]
     if isinstance(value, np.ndarray):

@@ -123,25 +123,35 @@ def _cyclic_better(a, b):
     return a if a.solver["worst_margin"] >= b.solver["worst_margin"] else b
 
 
-def _replay_verdict(trajectory, steps: int) -> dict[str, Any]:
+def _replay_verdict(
+    trajectory, steps: int, *, controller: str = "computed-torque", prefix: str = "replay"
+) -> dict[str, Any]:
     """Physics verdict of ``replay(trajectory, steps=steps)`` as row fields (None when steps 0)."""
     if steps <= 0:
-        return {"replay_passed": None, "replay_steps_completed": None, "replay_failure": ""}
+        return {
+            f"{prefix}_passed": None,
+            f"{prefix}_steps_completed": None,
+            f"{prefix}_failure": "",
+        }
     from replay.sim import replay
 
     try:
-        res = replay(trajectory, steps=steps)
+        res = replay(trajectory, steps=steps, controller=controller)
     except GaitsimError as exc:  # a diverging simulation is a verdict, not a failed point
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        return {"replay_passed": False, "replay_steps_completed": 0, "replay_failure": first[:160]}
+        return {
+            f"{prefix}_passed": False,
+            f"{prefix}_steps_completed": 0,
+            f"{prefix}_failure": first[:160],
+        }
     failure = res.failure
     if not res.passed and not failure:
         names = dict.fromkeys(f"{c.source}:{c.name}" for c in res.failed_checks())
         failure = "failed " + ",".join(names)
     return {
-        "replay_passed": bool(res.passed),
-        "replay_steps_completed": int(res.steps_completed),
-        "replay_failure": failure[:160],
+        f"{prefix}_passed": bool(res.passed),
+        f"{prefix}_steps_completed": int(res.steps_completed),
+        f"{prefix}_failure": failure[:160],
     }
 
 
@@ -254,6 +264,13 @@ def _cyclic_point(
         "arm_period_s": None if period is None else float(period),
         "stride_over_To": None if period is None else 2.0 * float(prov.parameters["T"]) / period,
         **_replay_verdict(traj, int(params.get("replay_steps", 10))),
+        # the same gait under the reference torques plus PD (replay.feedforward)
+        **_replay_verdict(
+            traj,
+            int(params.get("replay_steps", 10)),
+            controller="feedforward",
+            prefix="replay_ff",
+        ),
     }
     return row, {"arms": arms, "x": np.asarray(gait.x, float).tolist()}
 

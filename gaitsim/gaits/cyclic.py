@@ -38,6 +38,7 @@ __all__ = [
 ]
 
 _COST_SCALE = 1e-3
+_TOL = 1e-6  # accepted violation of the scaled constraints (feasibility)
 
 
 def problem_for(
@@ -401,34 +402,44 @@ def _swing_heights(problem: StepProblem, ss: Any) -> np.ndarray:
 def fine_check(gait: CyclicGait, fine: Evaluation) -> dict[str, Any]:
     """Re-checks the optimum on a finer grid with `gaitsim.checks`; reports the worst margins.
 
+    Tolerances are the optimiser's own (1e-6 of its scaled constraints: 0.44 mN on forces,
+    4.4 uN*s on impulses, 0.1 um/s on the take-off velocity); its node margins (clearance, ZMP,
+    arm limit) are not granted here.
+
     Returns JSON data: per check its pass/fail and worst margin (N, N*s, m or m/s), and the
     worst scaled margin of each optimiser constraint group on the fine grid.
     """
     problem = gait.problem
+    # the optimiser's own tolerance on its scaled constraints, in physical units
+    weight = problem.biped.total_mass * 9.81
+    f_tol, i_tol = _TOL * weight, _TOL * weight * 0.01  # N, N*s
     mu = problem.mu
     ds, ss = fine.ds, fine.ss
     res: list[checks.CheckResult] = []
     fd = fine.forces_ds
-    res.append(checks.friction_cone(ds.t, fd[:, 0:2], mu=mu, source="reference",
+    res.append(checks.friction_cone(ds.t, fd[:, 0:2], mu=mu, source="reference", tol=f_tol,
                                     contact="left_heel"))  # fmt: skip
-    res.append(checks.friction_cone(ds.t, fd[:, 2:4], mu=mu, source="reference",
+    res.append(checks.friction_cone(ds.t, fd[:, 2:4], mu=mu, source="reference", tol=f_tol,
                                     contact="right_toe"))  # fmt: skip
-    res.append(checks.unilateral(ds.t, fd[:, 1], source="reference", contact="left_heel"))
-    res.append(checks.unilateral(ds.t, fd[:, 3], source="reference", contact="right_toe"))
+    res.append(checks.unilateral(ds.t, fd[:, 1], source="reference", tol=f_tol,
+                                 contact="left_heel"))  # fmt: skip
+    res.append(checks.unilateral(ds.t, fd[:, 3], source="reference", tol=f_tol,
+                                 contact="right_toe"))  # fmt: skip
     fs = fine.forces_ss
     total = np.column_stack([fs[:, 0], fs[:, 1] + fs[:, 2]])
-    res.append(checks.friction_cone(ss.t, total, mu=mu, source="reference", contact="left_foot"))
+    res.append(checks.friction_cone(ss.t, total, mu=mu, source="reference", tol=f_tol,
+                                    contact="left_foot"))  # fmt: skip
     geo = ks.Geometry.kaddar9()
     zmp = (fs[:, 1] * (-geo.l_p) + fs[:, 2] * geo.l_d) / np.maximum(total[:, 1], 1e-12)
     res.append(
         checks.zmp(ss.t, zmp, np.zeros(len(zmp)), heel=geo.l_p, toe=geo.l_d, source="reference")
     )
     imp = {f"impulse_{s}": fine.impact.impulses[i] for i, s in enumerate(("left_heel", "left_toe"))}
-    res.append(checks.impulsive_unilateral(fine.T_ds, imp, source="reference", tol=1e-9))
-    res.append(checks.impulsive_friction(fine.T_ds, imp, mu=mu, source="reference", tol=1e-9))
+    res.append(checks.impulsive_unilateral(fine.T_ds, imp, source="reference", tol=i_tol))
+    res.append(checks.impulsive_friction(fine.T_ds, imp, mu=mu, source="reference", tol=i_tol))
     g = fine.groups
     takeoff_v = float(np.min(fine.ineq[g["takeoff"]])) * 0.1
-    res.append(checks.takeoff(fine.T_ds, takeoff_v, source="reference", tol=1e-9,
+    res.append(checks.takeoff(fine.T_ds, takeoff_v, source="reference", tol=_TOL * 0.1,
                               contact="right_heel,right_toe"))  # fmt: skip
     heights = _swing_heights(problem, ss)
     res.append(checks.clearance(ss.t[1:-1], heights[1:-1], source="reference",

@@ -71,6 +71,7 @@ class StepProblem:
         velocity_limit: |qdot_i| joint-rate bound, rad/s, or None (17).
         clearance_margin: swing heel and toe height kept at the single-support nodes, m (the
             fine-grid re-check then finds the motion between nodes above the floor).
+        zmp_margin: distance kept between the ZMP and the heel and toe at the nodes, m.
         dense_clearance: swing clearance on a grid ten times denser than the nodes (cheap:
             kinematics only); False checks it at the nodes (`optimize`'s first stage).
         knee_min: minimum knee flexion of the closed legs (the rear leg in double support, both
@@ -88,6 +89,7 @@ class StepProblem:
     velocity_limit: float | None = None
     knee_min: float = 0.05
     clearance_margin: float = 0.002
+    zmp_margin: float = 0.002
     dense_clearance: bool = True
 
     @property
@@ -414,6 +416,30 @@ def _phase_samples(geo, chain, rates, accs, hip, reach, t, arms) -> PhaseSamples
     return PhaseSamples(t, qpos, qvel, qacc, chain, reach)
 
 
+def _with_arms(problem, terms, legs, t, ends, arm0):
+    """MuJoCo samples of a phase from its leg motion and the arms of the mode.
+
+    Active arms: cubics between ``ends`` (two `_Boundary`); bound: none; passive: eq. (9)
+    integrated from ``arm0`` = (angles, rates) on ``t`` (2 m + 1 times holding the RK4
+    midpoints), returning every other sample.
+    """
+    geo = ks.Geometry.kaddar9()
+    chain, rates, accs, hip = legs
+    if problem.has_arms:
+        if arm0 is not None:
+            for c in ("a6", "a7"):
+                chain[c], rates[c], accs[c] = (np.zeros(len(t)) for _ in range(3))
+        else:
+            qa, qad, qadd = _cubic_arms(ends[0], ends[1], t, t[-1])
+            for i, c in enumerate(("a6", "a7")):
+                chain[c], rates[c], accs[c] = qa[:, i], qad[:, i], qadd[:, i]
+    qpos, qvel, qacc = _assemble(geo, chain, rates, accs, hip, problem.has_arms)
+    if arm0 is None:
+        return qpos, qvel, qacc
+    _passive_arms(terms, (qpos, qvel, qacc), 2 * (t[1] - t[0]), arm0[0], arm0[1])
+    return qpos[::2], qvel[::2], qacc[::2]
+
+
 def motion(
     problem: StepProblem, x: np.ndarray, *, refine: int = 1
 ) -> tuple[PhaseSamples, PhaseSamples, dynamics.ImpulseResult, dict]:
@@ -447,24 +473,19 @@ def motion(
     sub = 2 if passive else 1  # passive arms: RK4 midpoints between samples
     t_ds = np.linspace(0.0, T_ds, sub * 2 * n_ds + 1)
     chain, rates, accs, hip, reach = _ds_locomotion(geo, start, v, t_ds, T_ds, d)
-    if arms:
-        if passive:
-            for c in ("a6", "a7"):
-                chain[c], rates[c], accs[c] = (np.zeros(len(t_ds)) for _ in range(3))
-        else:
-            qa, qad, qadd = _cubic_arms(start, _ds_end_arms(v), t_ds, T_ds)
-            for i, c in enumerate(("a6", "a7")):
-                chain[c], rates[c], accs[c] = qa[:, i], qad[:, i], qadd[:, i]
-    qpos, qvel, qacc = _assemble(geo, chain, rates, accs, hip, arms)
+    arm0 = (
+        (np.array([v["a6@0"], v["a7@0"]]), np.array([v["a6d@0"], v["a7d@0"]])) if passive else None
+    )
+    qpos, qvel, qacc = _with_arms(
+        problem,
+        terms,
+        (chain, rates, accs, hip),
+        t_ds,
+        (start, _ds_end_arms(v) if problem.arms == "active" else None),
+        arm0,
+    )
     if passive:
-        _passive_arms(
-            terms,
-            (qpos, qvel, qacc),
-            T_ds / (2 * n_ds),
-            np.array([v["a6@0"], v["a7@0"]]),
-            np.array([v["a6d@0"], v["a7d@0"]]),
-        )
-        qpos, qvel, qacc, t_ds, reach = qpos[::2], qvel[::2], qacc[::2], t_ds[::2], reach[::2]
+        t_ds, reach = t_ds[::2], reach[::2]
     ds_chain = ks.from_qpos(qpos, arms=arms)
     ds = PhaseSamples(t_ds, qpos, qvel, qacc, ds_chain, reach)
     # toe impact (3)-(5): foot 1 lands flat, foot 2 leaves
@@ -478,24 +499,10 @@ def motion(
                    {k: float(a[0]) for k, a in after.items()})  # fmt: skip
     t_ss = np.linspace(0.0, T_ss, sub * 2 * n_ss + 1)
     chain, rates, accs, hip = _ss_locomotion(geo, s0, end, t_ss, T_ss)
-    if arms:
-        if passive:
-            for c in ("a6", "a7"):
-                chain[c], rates[c], accs[c] = (np.zeros(len(t_ss)) for _ in range(3))
-        else:
-            qa, qad, qadd = _cubic_arms(s0, end, t_ss, T_ss)
-            for i, c in enumerate(("a6", "a7")):
-                chain[c], rates[c], accs[c] = qa[:, i], qad[:, i], qadd[:, i]
-    qpos, qvel, qacc = _assemble(geo, chain, rates, accs, hip, arms)
+    arm0 = (ds.qpos[-1, [9, 10]], impact.qvel_after[[9, 10]]) if passive else None
+    qpos, qvel, qacc = _with_arms(problem, terms, (chain, rates, accs, hip), t_ss, (s0, end), arm0)
     if passive:
-        _passive_arms(
-            terms,
-            (qpos, qvel, qacc),
-            T_ss / (2 * n_ss),
-            ds.qpos[-1, [9, 10]],
-            impact.qvel_after[[9, 10]],
-        )
-        qpos, qvel, qacc, t_ss = qpos[::2], qvel[::2], qacc[::2], t_ss[::2]
+        t_ss = t_ss[::2]
     ss = PhaseSamples(t_ss + T_ds, qpos, qvel, qacc, ks.from_qpos(qpos, arms=arms),
                       np.ones(len(t_ss)))  # fmt: skip
     # swing heel and toe heights on a grid ten times denser (kinematics only: cheap)
@@ -541,7 +548,13 @@ def evaluate(problem: StepProblem, x: np.ndarray, *, refine: int = 1) -> Evaluat
     groups["ds_friction"] = cones_ds.ravel() / weight
     fx, fz = forces_ss[:, 0], forces_ss[:, 1] + forces_ss[:, 2]
     groups["ss_friction"] = np.r_[mu * fz - fx, mu * fz + fx] / weight
-    groups["ss_zmp"] = np.r_[forces_ss[:, 1], forces_ss[:, 2]] / weight  # CoP in [-l_p, l_d]
+    # (14): the CoP (the ZMP on flat ground) of foot 1 in [-l_p, l_d], kept zmp_margin inside
+    # at the nodes so that the motion between them stays inside too (fine-grid re-check)
+    geo = ks.Geometry.kaddar9()
+    fz_safe = np.maximum(fz, 1e-9 * weight)
+    zmp = (-geo.l_p * forces_ss[:, 1] + geo.l_d * forces_ss[:, 2]) / fz_safe
+    dz = problem.zmp_margin
+    groups["ss_zmp"] = np.r_[zmp + geo.l_p - dz, geo.l_d - dz - zmp] / 0.01
     imp = impact.impulses  # heel, toe of foot 1: (I_x, I_z)
     ix, iz = imp[:, 0].sum(), imp[:, 1].sum()
     groups["impact_friction"] = np.array([mu * iz - ix, mu * iz + ix]) / (weight * 0.01)
