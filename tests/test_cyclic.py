@@ -210,3 +210,10 @@ def test_replay_of_active_optimum(active_gait):
     ct = replay(traj, steps=1)
     assert ct.report()["options"]["controller"] == "computed-torque"
     assert isinstance(ct.passed, bool) and (ct.passed or ct.failure)
+
+
+@pytest.mark.parametrize("arms", ["bound", "active"])
+def test_finite_difference_gradient_is_checked_against_central_differences(arms):
+    # the optimiser's forward differences (step 1e-6) agree with central ones (step 1e-5)
+    problem = cyclic.problem_for(arms, speed=1.0)
+    assert cyclic.check_gradient(problem, cyclic.initial_guess(problem)) < 1e-4
