@@ -67,12 +67,7 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
         torque_limit=args.torque_limit,
         velocity_limit=args.velocity_limit,
     )
-    if args.maxiter == 0:  # the initial guess, evaluated: a quick look, not an optimum
-        from gaitsim.sweep import _evaluated
-
-        gait = _evaluated(problem, cyclic.initial_guess(problem))
-    else:
-        gait = cyclic.optimize(problem, maxiter=args.maxiter)
+    gait = cyclic.optimize(problem, maxiter=args.maxiter)  # maxiter 0: the start, evaluated
     traj = gait.trajectory(refine=args.refine)
     path = traj.save(args.output)
     prov = traj.provenance

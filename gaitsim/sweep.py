@@ -155,28 +155,6 @@ def _replay_verdict(
     }
 
 
-def _evaluated(problem, x):
-    """A `CyclicGait` at ``x`` without optimising (``maxiter`` 0: quick looks, smoke tests)."""
-    import numpy as np
-
-    from gaitsim.gaits import cyclic
-    from gaitsim.gaits.cyclic_eval import evaluate
-
-    t0 = time.perf_counter()
-    ev = evaluate(problem, x)
-    worst = float(np.min(ev.ineq)) if ev.ineq.size else 0.0
-    eq = float(np.max(np.abs(ev.eq))) if ev.eq.size else 0.0
-    solver = {
-        "method": "none",
-        "message": "not optimised (maxiter 0): the start point evaluated",
-        "iterations": 0,
-        "wall_time_s": time.perf_counter() - t0,
-        "worst_margin": worst,
-        "worst_equality": eq,
-    }
-    return cyclic.CyclicGait(problem, x, ev, ev.cost, worst >= -1e-6 and eq <= 1e-5, solver)
-
-
 def solve_cyclic(
     arms: str,
     speed: float,
@@ -203,8 +181,6 @@ def solve_cyclic(
     problem = cyclic.problem_for(arms, speed=speed, k=k, mu=mu, arm_limit_deg=arm_limit_deg)
 
     def run(x):
-        if maxiter == 0:
-            return _evaluated(problem, cyclic.initial_guess(problem) if x is None else x)
         return cyclic.optimize(problem, x, maxiter=maxiter)
 
     if x0 is not None and len(x0) == len(problem.layout.names):

@@ -44,6 +44,16 @@ def default_gains() -> Gains:
     return Gains()
 
 
+def ctrl_bounds(biped: Biped) -> tuple[np.ndarray, np.ndarray]:
+    """Each actuator's (lower, upper) torque bound, (nu,) each; infinite where unlimited."""
+    m = biped.model
+    limited = m.actuator_ctrllimited.astype(bool)
+    return (
+        np.where(limited, m.actuator_ctrlrange[:, 0], -np.inf),
+        np.where(limited, m.actuator_ctrlrange[:, 1], np.inf),
+    )
+
+
 _CONSISTENT = 1e-9  # m/s^2: contact rows met by the plain least-squares acceleration
 
 
@@ -67,10 +77,7 @@ class ComputedTorque:
         self.gains = gains or default_gains()
         self.mu = mu
         self.dofs = biped.actuated_dofs
-        m = biped.model
-        self.limited = m.actuator_ctrllimited.astype(bool)
-        self.lo = np.where(self.limited, m.actuator_ctrlrange[:, 0], -np.inf)
-        self.hi = np.where(self.limited, m.actuator_ctrlrange[:, 1], np.inf)
+        self.lo, self.hi = ctrl_bounds(biped)
         self.clipped_steps = 0
         self.calls = 0
         self.statuses: dict[str, int] = {}

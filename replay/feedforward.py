@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from gaitsim.models import Biped
-from replay.controller import Gains, default_gains
+from replay.controller import Gains, ctrl_bounds, default_gains
 
 __all__ = ["FeedforwardPD"]
 
@@ -30,10 +30,7 @@ class FeedforwardPD:
         self.gains = gains or default_gains()
         self.dofs = biped.actuated_dofs
         self._mass = np.zeros((biped.nv, biped.nv))
-        m = biped.model
-        self.limited = m.actuator_ctrllimited.astype(bool)
-        self.lo = np.where(self.limited, m.actuator_ctrlrange[:, 0], -np.inf)
-        self.hi = np.where(self.limited, m.actuator_ctrlrange[:, 1], np.inf)
+        self.lo, self.hi = ctrl_bounds(biped)
         self.clipped_steps = 0
 
     def __call__(

@@ -304,21 +304,22 @@ class _Step:
 
     def interp(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The reference (qpos, qvel, qacc), (n, nq) each, at reference times ``tau`` (n,)."""
-        t = self.t_rel
-        tau = np.minimum(np.maximum(np.asarray(tau, float), 0.0), t[-1])
-        i = np.clip(np.searchsorted(t, tau) - 1, 0, t.size - 2)
-        w = ((tau - t[i]) / (t[i + 1] - t[i]))[:, None]
+        i, w = self._bracket(tau)
         x = (1 - w) * self.table[i] + w * self.table[i + 1]
         nq = self.ref.qpos.shape[1]
         return x[:, :nq], x[:, nq : 2 * nq], x[:, 2 * nq :]
 
     def ctrl(self, tau: np.ndarray) -> np.ndarray:
         """The reference torques (n, nu) at reference times ``tau`` (n,), linear in time."""
+        i, w = self._bracket(tau)
+        return (1 - w) * self.ref.ctrl[i] + w * self.ref.ctrl[i + 1]
+
+    def _bracket(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sample index below each reference time (clamped to the step) and its weight (n, 1)."""
         t = self.t_rel
         tau = np.minimum(np.maximum(np.asarray(tau, float), 0.0), t[-1])
         i = np.clip(np.searchsorted(t, tau) - 1, 0, t.size - 2)
-        w = ((tau - t[i]) / (t[i + 1] - t[i]))[:, None]
-        return (1 - w) * self.ref.ctrl[i] + w * self.ref.ctrl[i + 1]
+        return i, ((tau - t[i]) / (t[i + 1] - t[i]))[:, None]
 
     def contacts(self, tau_ref: float) -> tuple[str, ...]:
         """The contact set the reference holds at ``tau_ref``."""

@@ -18,14 +18,13 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-import mujoco
 import numpy as np
 import scipy.optimize
 
 from gaitsim import checks, models
 from gaitsim.errors import GaitsimError
 from gaitsim.gaits import kaddar_step as ks
-from gaitsim.gaits.cyclic_eval import Evaluation, Layout, StepProblem, evaluate
+from gaitsim.gaits.cyclic_eval import Evaluation, Layout, StepProblem, evaluate, site_heights
 from gaitsim.trajectory import Cyclic, Event, GaitTrajectory, Phase, Provenance
 
 __all__ = [
@@ -205,13 +204,26 @@ def optimize(
     ftol: float = 1e-7,
     tol: float = 1e-6,
 ) -> CyclicGait:
-    """Minimises C_Gamma for the problem from ``x0`` (default `initial_guess`) with SLSQP."""
+    """Minimises C_Gamma for the problem from ``x0`` (default `initial_guess`) with SLSQP.
+
+    ``maxiter`` 0 evaluates the start point without optimising (quick looks, smoke tests).
+    """
     layout = problem.layout
     x0 = initial_guess(problem) if x0 is None else np.asarray(x0, float)
     if x0.shape != (len(layout.names),):
         raise GaitsimError(
             f"x0 must have {len(layout.names)} values for arms={problem.arms!r}, got {x0.shape}"
         )
+    if maxiter == 0:
+        t0 = time.perf_counter()
+        ev = evaluate(problem, x0)
+        solver = {
+            "method": "none",
+            "message": "not optimised (maxiter 0): the start point evaluated",
+            "iterations": 0,
+            "wall_time_s": time.perf_counter() - t0,
+        }
+        return _gait(problem, x0, ev, solver, tol)
     scale = _scales(layout)
     cache = _Cache(problem, scale)
     bounds = [(lo / s, hi / s) for (lo, hi), s in zip(_bounds(layout), scale, strict=True)]
@@ -269,11 +281,7 @@ def optimize(
         if violation(res2.x) <= tol or violation(res2.x) < violation(res.x):
             res = res2
     wall = time.perf_counter() - wall
-    x = res.x * scale
-    ev = evaluate(problem, x)
-    worst = float(np.min(ev.ineq)) if ev.ineq.size else 0.0
-    eq = float(np.max(np.abs(ev.eq))) if ev.eq.size else 0.0
-    feasible = worst >= -tol and eq <= 1e-5
+    ev = cache.at(res.x)
     solver = {
         "method": "SLSQP",
         "gradients": "forward finite differences (step 1e-6 in scaled variables)",
@@ -285,14 +293,27 @@ def optimize(
         "wall_time_s": wall,
         "feasibility_restoration": restored,
         "stages": stages,
-        "worst_margin": worst,
-        "worst_equality": eq,
-        "worst_by_group": ev.worst(),
-        "n_variables": len(layout.names),
-        "n_inequalities": int(ev.ineq.size),
-        "n_equalities": int(ev.eq.size),
     }
-    return CyclicGait(problem, x, ev, ev.cost, feasible, solver)
+    return _gait(problem, res.x * scale, ev, solver, tol)
+
+
+def _gait(
+    problem: StepProblem, x: np.ndarray, ev: Evaluation, solver: dict[str, Any], tol: float
+) -> CyclicGait:
+    """The `CyclicGait` at ``x`` with its feasibility and margins added to the solver report."""
+    worst = float(np.min(ev.ineq)) if ev.ineq.size else 0.0
+    eq = float(np.max(np.abs(ev.eq))) if ev.eq.size else 0.0
+    solver.update(
+        {
+            "worst_margin": worst,
+            "worst_equality": eq,
+            "worst_by_group": ev.worst(),
+            "n_variables": len(problem.layout.names),
+            "n_inequalities": int(ev.ineq.size),
+            "n_equalities": int(ev.eq.size),
+        }
+    )
+    return CyclicGait(problem, x, ev, ev.cost, worst >= -tol and eq <= 1e-5, solver)
 
 
 def check_gradient(problem: StepProblem, x: np.ndarray, *, step: float = 1e-6) -> float:
@@ -386,19 +407,6 @@ def to_trajectory(gait: CyclicGait, *, refine: int = 10) -> GaitTrajectory:
     )
 
 
-def _swing_heights(problem: StepProblem, ss: Any) -> np.ndarray:
-    """Lowest of the swing heel and toe, (N,), by MuJoCo forward kinematics of the samples."""
-    biped = problem.biped
-    data = mujoco.MjData(biped.model)
-    ids = [biped.model.site(s).id for s in ("right_heel", "right_toe")]
-    out = np.zeros(len(ss.qpos))
-    for i, q in enumerate(ss.qpos):
-        data.qpos[:] = q
-        mujoco.mj_kinematics(biped.model, data)
-        out[i] = data.site_xpos[ids, 2].min()
-    return out
-
-
 def fine_check(gait: CyclicGait, fine: Evaluation) -> dict[str, Any]:
     """Re-checks the optimum on a finer grid with `gaitsim.checks`; reports the worst margins.
 
@@ -441,7 +449,7 @@ def fine_check(gait: CyclicGait, fine: Evaluation) -> dict[str, Any]:
     takeoff_v = float(np.min(fine.ineq[g["takeoff"]])) * 0.1
     res.append(checks.takeoff(fine.T_ds, takeoff_v, source="reference", tol=_TOL * 0.1,
                               contact="right_heel,right_toe"))  # fmt: skip
-    heights = _swing_heights(problem, ss)
+    heights = site_heights(problem.biped, ss.qpos, ("right_heel", "right_toe")).min(axis=1)
     res.append(checks.clearance(ss.t[1:-1], heights[1:-1], source="reference",
                                 contact="right_heel,right_toe"))  # fmt: skip
     out = {"refine": int(len(ss.t) // max(len(gait.evaluation.ss.t) - 1, 1)), "checks": {}}

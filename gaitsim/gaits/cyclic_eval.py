@@ -21,7 +21,7 @@ from gaitsim import dynamics
 from gaitsim.gaits import kaddar_step as ks
 from gaitsim.models import Biped
 
-__all__ = ["ARM_MODES", "Layout", "Evaluation", "StepProblem", "evaluate", "motion"]
+__all__ = ["ARM_MODES", "Layout", "Evaluation", "StepProblem", "evaluate", "motion", "site_heights"]
 
 ARM_MODES = ("active", "bound", "passive")
 _LEGS = ("phi2", "a1", "a2", "a3")
@@ -259,14 +259,10 @@ def _ds_locomotion(
 ):
     """Double-support cubics of the independent legs and the closed rear leg, at times t."""
     names = ("phi1",) + _LEGS
-    p0 = np.array([start.q[c] for c in names])
-    v0 = np.array([start.v[c] for c in names])
-    p1 = np.array([0.0] + [v[f"{c}@Tds"] for c in _LEGS])
-    v1 = np.array([v[f"{c}d@Tds"] for c in names])
-    q, qd, qdd = ks.hermite(t, T_ds, p0, v0, p1, v1)
-    chain = {c: q[:, i] for i, c in enumerate(names)}
-    rates = {c: qd[:, i] for i, c in enumerate(names)}
-    accs = {c: qdd[:, i] for i, c in enumerate(names)}
+    end = _Boundary(
+        {"phi1": 0.0, **{c: v[f"{c}@Tds"] for c in _LEGS}}, {c: v[f"{c}d@Tds"] for c in names}
+    )
+    chain, rates, accs = _cubics(names, start, end, t, T_ds)
     hip = ks.hip_motion(geo, -geo.l_p, chain, rates, accs)
     ankle = ks.ankle_from_point(
         geo, geo.l_d - d, (chain["phi2"], rates["phi2"], accs["phi2"]), geo.toe
@@ -281,26 +277,19 @@ def _ds_locomotion(
 def _ss_locomotion(geo, start: _Boundary, end: _Boundary, t: np.ndarray, T_ss: float):
     """Single-support cubics of every joint with foot 1 flat, at times t from T_ds."""
     names = ("phi2",) + tuple(f"a{i}" for i in range(1, 6))
-    p0 = np.array([start.q[c] for c in names])
-    v0 = np.array([start.v[c] for c in names])
-    p1 = np.array([end.q[c] for c in names])
-    v1 = np.array([end.v[c] for c in names])
-    q, qd, qdd = ks.hermite(t, T_ss, p0, v0, p1, v1)
-    chain = {c: q[:, i] for i, c in enumerate(names)}
-    rates = {c: qd[:, i] for i, c in enumerate(names)}
-    accs = {c: qdd[:, i] for i, c in enumerate(names)}
+    chain, rates, accs = _cubics(names, start, end, t, T_ss)
     zero = np.zeros(len(t))
     chain["phi1"], rates["phi1"], accs["phi1"] = zero, zero, zero
     hip = ks.hip_motion(geo, -geo.l_p, chain, rates, accs)
     return chain, rates, accs, hip
 
 
-def _cubic_arms(start: _Boundary, end: _Boundary, t: np.ndarray, duration: float):
-    p0 = np.array([start.q["a6"], start.q["a7"]])
-    v0 = np.array([start.v["a6"], start.v["a7"]])
-    p1 = np.array([end.q["a6"], end.q["a7"]])
-    v1 = np.array([end.v["a6"], end.v["a7"]])
-    return ks.hermite(t, duration, p0, v0, p1, v1)
+def _cubics(names, start: _Boundary, end: _Boundary, t: np.ndarray, duration: float):
+    """Cubics (7) of the named coordinates between two boundary states: three dicts by name."""
+    p0, v0 = (np.array([b[c] for c in names]) for b in (start.q, start.v))
+    p1, v1 = (np.array([b[c] for c in names]) for b in (end.q, end.v))
+    q, qd, qdd = ks.hermite(t, duration, p0, v0, p1, v1)
+    return tuple({c: x[:, i] for i, c in enumerate(names)} for x in (q, qd, qdd))
 
 
 def _passive_arms(
@@ -430,9 +419,10 @@ def _with_arms(problem, terms, legs, t, ends, arm0):
             for c in ("a6", "a7"):
                 chain[c], rates[c], accs[c] = (np.zeros(len(t)) for _ in range(3))
         else:
-            qa, qad, qadd = _cubic_arms(ends[0], ends[1], t, t[-1])
-            for i, c in enumerate(("a6", "a7")):
-                chain[c], rates[c], accs[c] = qa[:, i], qad[:, i], qadd[:, i]
+            for out, arm in zip(
+                (chain, rates, accs), _cubics(("a6", "a7"), *ends, t, t[-1]), strict=True
+            ):
+                out.update(arm)
     qpos, qvel, qacc = _assemble(geo, chain, rates, accs, hip, problem.has_arms)
     if arm0 is None:
         return qpos, qvel, qacc
@@ -505,20 +495,22 @@ def motion(
         t_ss = t_ss[::2]
     ss = PhaseSamples(t_ss + T_ds, qpos, qvel, qacc, ks.from_qpos(qpos, arms=arms),
                       np.ones(len(t_ss)))  # fmt: skip
-    # swing heel and toe heights on a grid ten times denser (kinematics only: cheap)
-    t_dense = np.linspace(0.0, T_ss, 20 * n_ss + 1)
-    dch, drt, dac, dhip = _ss_locomotion(geo, s0, end, t_dense, T_ss)
-    ankle = ks.swing_ankle(geo, dhip, *((dch[c], drt[c], dac[c]) for c in ("a4", "a5")))
-    phi2 = (dch["phi2"], drt["phi2"], dac["phi2"])
-    dense = np.column_stack(
-        [
-            ks.point_motion(ankle, phi2, geo.heel)[0][:, 1],
-            ks.point_motion(ankle, phi2, geo.toe)[0][:, 1],
-        ]
-    )
     info = {"d": d, "T": T, "T_ds": T_ds, "reach_T": reach_T, "start": start, "end": end,
-            "swing_heights": dense, "swing_t": t_dense + T_ds}  # fmt: skip
+            "ss_start": s0, "n_ss": n_ss}  # fmt: skip
     return ds, ss, impact, info
+
+
+def _dense_swing_heights(info: dict) -> np.ndarray:
+    """Swing heel and toe heights (M, 2) on a grid ten times denser than the nodes (cheap)."""
+    geo = ks.Geometry.kaddar9()
+    T_ss = info["T"] - info["T_ds"]
+    t = np.linspace(0.0, T_ss, 20 * info["n_ss"] + 1)
+    chain, rates, accs, hip = _ss_locomotion(geo, info["ss_start"], info["end"], t, T_ss)
+    ankle = ks.swing_ankle(geo, hip, *((chain[c], rates[c], accs[c]) for c in ("a4", "a5")))
+    phi2 = (chain["phi2"], rates["phi2"], accs["phi2"])
+    return np.column_stack(
+        [ks.point_motion(ankle, phi2, point)[0][:, 1] for point in (geo.heel, geo.toe)]
+    )
 
 
 def _ds_end_arms(v: dict[str, float]) -> _Boundary:
@@ -567,15 +559,15 @@ def evaluate(problem: StepProblem, x: np.ndarray, *, refine: int = 1) -> Evaluat
     vz = dynamics.contact_velocity(biped, data, ("right_heel", "right_toe"))[:, 1]
     groups["takeoff"] = vz / 0.1
     # feet above the floor: double support front toe and rear heel; swing foot in single support
-    heights_ds = _site_heights(terms, ds.qpos, ("left_toe", "right_heel"))
+    heights_ds = site_heights(biped, ds.qpos, ("left_toe", "right_heel"))
     groups["ds_clearance"] = heights_ds[1:-1].ravel() / 0.01
     # swing heel and toe on the dense grid (interior samples; the heel lands at T), with a
     # small margin except over the first tenth of the phase (the foot has just taken off) and,
     # for the heel, the last tenth (it comes down to land)
     if problem.dense_clearance:
-        heights_ss = info["swing_heights"]
+        heights_ss = _dense_swing_heights(info)
     else:
-        heights_ss = _site_heights(terms, ss.qpos, ("right_heel", "right_toe"))
+        heights_ss = site_heights(biped, ss.qpos, ("right_heel", "right_toe"))
     margin = np.full(heights_ss.shape, problem.clearance_margin)
     margin[: int(0.1 * len(margin))] = 0.0  # the rear foot has just left the floor
     margin[int(0.9 * len(margin)) :, 0] = 0.0
@@ -631,7 +623,9 @@ def evaluate(problem: StepProblem, x: np.ndarray, *, refine: int = 1) -> Evaluat
     )
 
 
-def _site_heights(terms: _Terms, qpos: np.ndarray, sites: Sequence[str]) -> np.ndarray:
+def site_heights(biped: Biped, qpos: np.ndarray, sites: Sequence[str]) -> np.ndarray:
+    """Heights of the named sites, (N, len(sites)) m, by MuJoCo forward kinematics of ``qpos``."""
+    terms = _terms(biped)
     m, d = terms.m, terms.d
     out = np.zeros((len(qpos), len(sites)))
     ids = [terms.sites[s] for s in sites]

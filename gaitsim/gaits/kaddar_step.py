@@ -30,6 +30,7 @@ heel at x = d - l_p.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -66,6 +67,7 @@ class Geometry:
     hip_height0: float  # trunk body height at qpos = 0 (the standing pose)
 
     @classmethod
+    @functools.cache
     def kaddar9(cls) -> Geometry:
         """The lengths of MODELS.md's kaddar9 table."""
         p = params.KADDAR9
