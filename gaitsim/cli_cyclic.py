@@ -199,6 +199,12 @@ def _cmd_sweep(args: argparse.Namespace, out: IO[str]) -> int:
         print("note: bound arms have no shoulder spring; bound runs at k = 0 only", file=out)
     extra = {"mu": args.mu, "arm_limit_deg": args.arm_limit, "maxiter": args.maxiter}
     extra["replay_steps"] = args.replay_steps
+    from gaitsim.gaits.cyclic import STARTS
+
+    if not 1 <= args.starts <= len(STARTS):
+        raise ModelError(f"--starts must lie in [1, {len(STARTS)}], got {args.starts}")
+    if args.starts > 1:  # points of earlier sweeps (one start) keep their keys
+        extra["starts"] = args.starts
     plan = chains(arms, ks, speeds, k_scan=k_scan, **extra)
     rows = sweep.run_sweep("cyclic", plan, **_sweep_options(args))
     _table(rows, out, k_scan=k_scan, replay_steps=args.replay_steps)
@@ -344,6 +350,13 @@ def add_sweep(ssub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--replay-steps", type=int, default=10, help="MuJoCo replay steps per point (0: none)"
+    )
+    p.add_argument(
+        "--starts",
+        type=int,
+        default=1,
+        help="cold starts per point beside the chain's warm start (other step lengths and arm"
+        " phases, the best kept; 1: a cold start only when the warm one ends infeasible)",
     )
     _executor_arguments(p, default_output="cyclic.csv")
     p.set_defaults(func=_cmd_sweep)

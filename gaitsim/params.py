@@ -123,7 +123,7 @@ KADDAR9: dict[str, Param] = {
         Param("I_arm", 0.0578, "kg*m^2", "arm inertia about its COM", "P Table 1"),
         Param("h_shoulder", 0.29, "m", "shoulder height above the hip (paper silent)", "C"),
         Param("mu", 0.7, "-", "friction coefficient, optimiser and floor", "C"),
-        Param("r_contact", 0.005, "m", "heel/toe contact sphere radius (bottom on the sole)", "C"),
+        Param("r_contact", 0.0005, "m", "heel/toe contact sphere radius (bottom on the sole)", "C"),
     ]
 }
 KADDAR9_ARM_MODES = ("active", "bound", "passive")

@@ -164,33 +164,43 @@ def solve_cyclic(
     arm_limit_deg: float | None = 60.0,
     maxiter: int = 200,
     x0: Sequence[float] | None = None,
+    starts: int = 1,
 ):
-    """Optimises one cyclic kaddar9 step from ``x0`` (a warm start) or `initial_guess`.
+    """Optimises one cyclic kaddar9 step from ``x0`` (a warm start) and cold starts.
 
-    A warm start that ends infeasible is retried once from `initial_guess` and the better
-    result kept (feasible first, then the lower C_Gamma, else the larger worst margin).
-    ``maxiter`` 0 evaluates the start point without optimising.
+    The cold starts are 0 .. ``starts`` - 1 of `cyclic.start_point` (0 is `initial_guess`; the
+    others change the step length and the arm phase; a start equal to an earlier one, as the arm
+    phases of bound arms, is skipped). With one start and a warm start, the cold start runs only
+    when the warm one ends infeasible. The best result is kept (feasible first, then the lower
+    C_Gamma, else the larger worst margin). ``maxiter`` 0 evaluates the start points without
+    optimising.
 
     Returns:
-        (gait, start): the `CyclicGait` and ``"cold"``, ``"warm"`` or ``"cold-retry"``.
+        (gait, start): the `CyclicGait` and where it came from: ``"warm"``, ``"cold"`` (start
+        0), ``"cold-retry"`` (start 0 after an infeasible warm start) or ``"start-j"``.
     """
     import numpy as np
 
     from gaitsim.gaits import cyclic
 
     problem = cyclic.problem_for(arms, speed=speed, k=k, mu=mu, arm_limit_deg=arm_limit_deg)
-
-    def run(x):
-        return cyclic.optimize(problem, x, maxiter=maxiter)
-
+    best, label = None, ""
     if x0 is not None and len(x0) == len(problem.layout.names):
-        gait = run(np.asarray(x0, float))
-        if gait.feasible:
-            return gait, "warm"
-        cold = run(None)
-        best = _cyclic_better(gait, cold)
-        return best, ("cold-retry" if best is cold else "warm")
-    return run(None), "cold"
+        best, label = cyclic.optimize(problem, np.asarray(x0, float), maxiter=maxiter), "warm"
+        if best.feasible and starts == 1:
+            return best, label
+    retry = best is not None and not best.feasible
+    tried: list[np.ndarray] = []
+    for j in range(max(starts, 1)):
+        start = cyclic.start_point(problem, j)
+        if any(np.array_equal(start, t) for t in tried):
+            continue
+        tried.append(start)
+        other = cyclic.optimize(problem, start, maxiter=maxiter)
+        if best is None or _cyclic_better(best, other) is other:
+            best = other
+            label = f"start-{j}" if j else ("cold-retry" if retry else "cold")
+    return best, label
 
 
 def _cyclic_point(
@@ -199,8 +209,9 @@ def _cyclic_point(
     """One optimal cyclic kaddar9 step (Kaddar et al. 2015), warm-started from the chain's last.
 
     Params: ``arms``, ``k``, ``speed`` and optionally ``mu``, ``arm_limit_deg``, ``maxiter``
-    (0: no optimisation), ``replay_steps`` (default 10; 0 skips the physics replay). See
-    `solve_cyclic` for the warm start and its cold retry.
+    (0: no optimisation), ``starts`` (default 1: the multi-start of `solve_cyclic`),
+    ``replay_steps`` (default 10; 0 skips the physics replay). See `solve_cyclic` for the warm
+    start and its cold retry.
     """
     import numpy as np
 
@@ -218,6 +229,7 @@ def _cyclic_point(
         arm_limit_deg=params.get("arm_limit_deg", 60.0),
         maxiter=int(params.get("maxiter", 200)),
         x0=x0,
+        starts=int(params.get("starts", 1)),
     )
     problem = gait.problem
     traj = gait.trajectory(refine=int(params.get("refine", 10)))

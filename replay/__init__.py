@@ -1,7 +1,8 @@
 """replay: online physics replay of a gait in MuJoCo (the online layer above `gaitsim`).
 
 `replay.replay(trajectory, steps=10)` tracks a `gaitsim.trajectory.GaitTrajectory` under
-contact-consistent computed torque with impulsive velocity resets at the actual touchdowns and
+contact-consistent computed torque (planned with MuJoCo's soft contacts wherever more than one
+point holds) with impulsive velocity resets and passive impact maps at the actual touchdowns, and
 judges the reference and the measured run with `gaitsim.checks`. `replay.write_rrd` logs the
 result to a Rerun recording and `replay.render_video` renders it offscreen to an ``.mp4``. It
 imports `gaitsim`; `gaitsim` never imports it.
@@ -15,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 from replay.controller import ComputedTorque, Gains, default_gains
 from replay.reset import ResetRecord
 from replay.sim import ReplayOptions, ReplayResult, replay
+from replay.soft_contact import SoftContactComputedTorque
 
 if TYPE_CHECKING:
     from replay.rerun_log import log_replay, write_rrd
@@ -26,6 +28,7 @@ __all__ = [
     "ReplayOptions",
     "ReplayResult",
     "ResetRecord",
+    "SoftContactComputedTorque",
     "default_gains",
     "log_replay",
     "render_video",

@@ -49,7 +49,7 @@ from replay.controller import (
     default_gains,
 )
 from replay.perturb import Perturbation, apply_push, perturb_model, perturb_state
-from replay.reset import target_velocity
+from replay.reset import apply_impact, target_velocity
 from replay.sim import (
     _CTRL_ABSURD,
     _FALL_HEIGHT,
@@ -59,6 +59,7 @@ from replay.sim import (
     _set_friction,
     _Step,
 )
+from replay.soft_contact import SoftContactComputedTorque
 
 __all__ = ["BatchResult", "CopyResult", "replay_batch"]
 
@@ -212,9 +213,12 @@ def replay_batch(
                 variants[key] = (sim_b, ctl_b)
         keys.append(key)
     sims = [variants[key][0] for key in keys]
-    slow = {key: ComputedTorque(c, options.gains, mu=mu) for key, (_, c) in variants.items()}
-    lo = np.array([slow[key].lo for key in keys])
-    hi = np.array([slow[key].hi for key in keys])
+    slow = {
+        key: (ComputedTorque(c, options.gains, mu=mu), SoftContactComputedTorque(c, options.gains))
+        for key, (_, c) in variants.items()
+    }
+    lo = np.array([slow[key][0].lo for key in keys])
+    hi = np.array([slow[key][0].hi for key in keys])
     # the controller reads the simulation's own kinematics unless masses or inertias differ
     own = np.array([p.mass_scale == 1.0 and p.inertia_scale == 1.0 for p in perts])
     fast = BatchComputedTorque(nominal, options.gains)
@@ -277,6 +281,7 @@ def replay_batch(
     fell = np.zeros(n, bool)
     failure = [""] * n
     completed = np.zeros(n, int)
+    impacted = np.zeros(n, bool)  # the passive impact of the current step has happened
     clipped = np.zeros(n, int)
     samples = np.zeros(n, int)
     rec = {i: {name: [] for name in ("t", "qpos", "qvel", "qref", "ctrl")} for i in record}
@@ -317,6 +322,36 @@ def replay_batch(
             go = ~fall
             for i in g[fall]:
                 end(i, f"fell: hip below {_FALL_HEIGHT} m at t = {t_now[i]:.4f} s")
+            imp = st.impact
+            if imp is not None:  # the passive impact within the step, as `replay.replay`
+                pending = go & ~impacted[g] & (tau > _TOUCHDOWN_FRACTION * imp.t)
+                hit = pending & imp.touches({c: xpos[:, sid[c], 2] for c in sid})
+                for i in g[hit]:
+                    d = load_copy(i)
+                    mujoco.mj_forward(sims[i].model, d)
+                    apply_impact(
+                        sims[i],
+                        d,
+                        step=int(kk),
+                        reference_time=imp.t,
+                        held=imp.held,
+                        landing=imp.landing,
+                        hind=imp.hind,
+                    )
+                    store_copy(i, d)
+                    impacted[i] = True
+                    start[i] = t_now[i] - imp.resume()
+                if hit.any():
+                    batch.forward(g[hit], stage=_VEL)
+                go &= ~hit  # tested again at the next pass, before they are stepped
+                missed = go & ~impacted[g] & (tau > imp.t + _LATE_FRACTION * st.duration)
+                go &= ~missed
+                for i in g[missed]:
+                    end(
+                        i,
+                        f"missed impact: no contact of {imp.landing}"
+                        f" by {imp.t + _LATE_FRACTION * st.duration:.3f} s into step {kk}",
+                    )
             if st.landing is not None:
                 stance = (st.phase or st.ref.phases[-1]).contacts
                 level = np.min(np.stack([xpos[:, sid[c], 2] for c in stance]), axis=0)
@@ -340,6 +375,7 @@ def replay_batch(
                         store_copy(i, d)
                     k[i] += 1
                     start[i] = t_now[i]
+                    impacted[i] = False
                 resumed = g[touch & active[g]]
                 if resumed.size and kk + 1 < options.steps:
                     batch.forward(resumed, stage=_VEL)
@@ -349,6 +385,7 @@ def replay_batch(
                 completed[g[on_time]] += 1
                 k[g[on_time]] += 1
                 start[g[on_time]] = t_now[g[on_time]]
+                impacted[g[on_time]] = False
             late = go & (tau > st.duration * (1 + _LATE_FRACTION))
             go &= ~late
             for i in g[late]:
@@ -475,11 +512,16 @@ def _control(st, g, tau, f, view, own, fast, slow, keys, lo, hi):
             clip[js] = np.any(out != raw, axis=1)
         else:
             for j in js:
-                ctl = slow[keys[g[j]]]
-                data = _data_of(ctl.biped, kin, j)
-                before = ctl.clipped_steps
-                ctrl[j], _ = ctl(data, qr[j], vr[j], ar[j], contacts, phase_row=st.row)
-                clip[j] = ctl.clipped_steps - before
+                rigid, soft = slow[keys[g[j]]]
+                data = _data_of(rigid.biped, kin, j)
+                if len(contacts) > 1 and st.row is None:  # as `replay.replay`
+                    before = soft.clipped_steps
+                    ctrl[j] = soft(data, qr[j], vr[j], ar[j])
+                    clip[j] = soft.clipped_steps - before
+                    continue
+                before = rigid.clipped_steps
+                ctrl[j], _ = rigid(data, qr[j], vr[j], ar[j], contacts, phase_row=st.row)
+                clip[j] = rigid.clipped_steps - before
     return g, ctrl, qr, clip
 
 

@@ -10,6 +10,7 @@ from gaitsim.trajectory import GaitTrajectory
 __all__ = ["check_reference"]
 
 _ROUNDING = 1e-9  # m
+_FORCE_ROUNDING = 1e-9  # N: a reaction the optimiser put on its cone or at zero, to rounding
 
 
 def check_reference(
@@ -45,8 +46,9 @@ def check_reference(
                         )
                     ]
                 )
-            out.append(checks.unilateral(t[mask], f[:, 1], source=src, step=0, contact=site))
-            out.append(checks.friction_cone(t[mask], f, mu=mu, source=src, step=0, contact=site))
+            on = {"source": src, "step": 0, "tol": _FORCE_ROUNDING, "contact": site}
+            out.append(checks.unilateral(t[mask], f[:, 1], **on))
+            out.append(checks.friction_cone(t[mask], f, mu=mu, **on))
         # clearance of the feet that are not in contact, interior samples of the phase
         sides = {s.split("_", 1)[0] for s in ph.contacts}
         free = [s for s in biped.all_contact_sites if s.split("_", 1)[0] not in sides]

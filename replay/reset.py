@@ -1,6 +1,8 @@
 """Impulsive velocity resets at the actual touchdown.
 
-The resets are ``ideal`` Dirac impulses or a finite ``pulse``.
+The resets that end a step are ``ideal`` Dirac impulses or a finite ``pulse`` of impulsive
+torques; a passive impact within a step (the kaddar9 toe impact) is the rigid impact map
+(`apply_impact`).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from gaitsim.errors import GaitsimError
 from gaitsim.gaits import impulsive
 from gaitsim.models import Biped
 
-__all__ = ["ResetRecord", "apply_reset", "target_velocity"]
+__all__ = ["ResetRecord", "apply_impact", "apply_reset", "target_velocity"]
 
 _SUBSTEPS = 20  # MuJoCo steps per torque pulse
 
@@ -28,7 +30,8 @@ class ResetRecord:
         step: the step that ended.
         time: simulation time of the actual touchdown, s.
         reference_time: the reference event time, s (from the step's start).
-        mode: ``"ideal"`` or ``"pulse"``.
+        mode: ``"ideal"`` or ``"pulse"`` (an impulsive double support that ends the step), or
+            ``"impact"`` (a passive impact within the step, `apply_impact`).
         qvel_before: measured velocity at touchdown, (nv,).
         qvel_target: reference post-impulse velocity made consistent with the actual landing
             contact (least change in the kinetic-energy metric), (nv,).
@@ -190,6 +193,63 @@ def apply_reset(
         peak_torque=peak,
         feasible=feasible,
         detail=detail,
+        hind=hind,
+        landing=landing,
+    )
+
+
+def apply_impact(
+    biped: Biped,
+    data: mujoco.MjData,
+    *,
+    step: int,
+    reference_time: float,
+    held: tuple[str, ...],
+    landing: str,
+    hind: str,
+) -> ResetRecord:
+    """A passive rigid impact at the actual touchdown, on ``data`` in place.
+
+    The impact map of Kaddar et al. (2015) eqs (3)-(5) at the actual state: finite torques, so
+    no joint impulses; ground impulses on the contact points ``held`` after the impact (the
+    landing foot) with ``J_held qvel+ = 0``, the leaving foot (``hind``) free:
+    ``M (qvel+ - qvel-) = J_held^T I``. The impulses of a flat foot's two points are split as
+    its net impulsive wrench fixes them: the normal parts by the moment, the tangential part in
+    proportion to the normal ones (the split the friction check judges most favourably). The
+    checks of the replay judge the record: unilateral and friction-cone impulses, and the take-off
+    of ``hind`` (its points' vertical velocity after the impact).
+    """
+    m = dynamics.mass_matrix(biped, data)
+    jac = dynamics.contact_jacobian(biped, data, held)
+    qvel_before = np.array(data.qvel)
+    minv_jt = np.linalg.solve(m, jac.T)
+    lam, *_ = np.linalg.lstsq(jac @ minv_jt, -jac @ qvel_before, rcond=None)
+    qvel_after = qvel_before + minv_jt @ lam
+    points = lam.reshape(-1, 2).copy()
+    normal = points[:, 1]
+    if points.shape[0] > 1 and np.all(normal > 0):
+        points[:, 0] = points[:, 0].sum() * normal / normal.sum()
+    data.qvel[:] = qvel_after
+    mujoco.mj_forward(biped.model, data)
+    zeros = np.zeros(biped.nu)
+    return ResetRecord(
+        step=step,
+        time=float(data.time),
+        reference_time=float(reference_time),
+        mode="impact",
+        qvel_before=qvel_before,
+        qvel_target=qvel_after,
+        qvel_after=np.array(data.qvel),
+        qpos_after=np.array(data.qpos),
+        I_minus=zeros,
+        I_plus=zeros,
+        I_minus_ref=zeros,
+        I_plus_ref=zeros,
+        ground_impulses={s: points[i] for i, s in enumerate(held)},
+        W=0.0,
+        velocity_error=0.0,
+        peak_torque=0.0,
+        feasible=True,
         hind=hind,
         landing=landing,
     )

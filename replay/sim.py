@@ -23,7 +23,8 @@ from replay.controller import (
 )
 from replay.feedforward import FeedforwardPD
 from replay.perturb import Perturbation, apply_push, perturb_model, perturb_state
-from replay.reset import ResetRecord, apply_reset
+from replay.reset import ResetRecord, apply_impact, apply_reset
+from replay.soft_contact import SoftContactComputedTorque
 
 __all__ = ["ReplayOptions", "ReplayResult", "replay"]
 
@@ -64,7 +65,9 @@ class ReplayOptions:
             angles as functions of the undriven angle"), or ``"auto"``: phase in underactuated
             point-foot single support, time otherwise.
         controller: ``"computed-torque"`` (contact-consistent inverse dynamics at the simulated
-            state, `replay.controller.ComputedTorque`) or ``"feedforward"`` (the reference's
+            state: `replay.controller.ComputedTorque` on one contact point,
+            `replay.soft_contact.SoftContactComputedTorque`, MuJoCo's own soft contacts, on
+            more than one) or ``"feedforward"`` (the reference's
             torques plus inertia-scaled PD, `replay.feedforward.FeedforwardPD`; needs a
             reference whose ``ctrl`` holds its torques).
     """
@@ -270,6 +273,7 @@ class _Step:
     t_rel: np.ndarray  # reference sample times from the step's start
     table: np.ndarray  # reference (qpos | qvel | qacc) per sample
     row_terms: list  # the nonzero (index, coefficient) of row
+    impact: Impact | None = None  # a passive impact within the step
 
     @classmethod
     def make(cls, trajectory: GaitTrajectory, k: int, biped: models.Biped, clock: str) -> _Step:
@@ -294,6 +298,7 @@ class _Step:
             ref.t - ref.t[0],
             table,
             terms,
+            Impact.find(ref),
         )
 
     def reference_time(self, qpos: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -325,6 +330,43 @@ class _Step:
         """The contact set the reference holds at ``tau_ref``."""
         ph = self.phase or self.ref.phase_at(self.ref.t[0] + min(tau_ref, self.duration))
         return tuple(ph.contacts)
+
+
+@dataclasses.dataclass(frozen=True)
+class Impact:
+    """A passive impact inside a step: where the contact set changes at an ``impact`` event."""
+
+    t: float  # from the step's start, s
+    before: tuple[str, ...]  # the contacts before it
+    held: tuple[str, ...]  # the contacts after it
+    landing: str  # the contact point that lands
+    hind: str  # a contact point that leaves
+
+    @classmethod
+    def find(cls, ref: GaitTrajectory) -> Impact | None:
+        """The first ``impact`` event strictly inside ``ref`` that changes the contact set."""
+        for ev in ref.events:
+            if ev.kind != "impact" or not ref.t[0] < ev.t < ref.t[-1]:
+                continue
+            before = ref.phase_at(np.nextafter(ev.t, -np.inf)).contacts
+            after = ref.phase_at(ev.t).contacts
+            new = [c for c in after if c not in before]
+            gone = [c for c in before if c not in after]
+            if new and gone:
+                return cls(float(ev.t - ref.t[0]), tuple(before), tuple(after), new[0], gone[0])
+        return None
+
+    def resume(self) -> float:
+        """The reference time the step resumes at after the impact (its post-impact side)."""
+        return float(np.nextafter(self.t, np.inf))
+
+    def touches(self, z: Any) -> Any:
+        """Whether the landing point reaches the level of the (soft-contact sunk) held points.
+
+        ``z`` maps site names to heights (scalars, or arrays over copies).
+        """
+        level = np.min(np.stack([np.asarray(z[c]) for c in self.before]), axis=0)
+        return np.asarray(z[self.landing]) <= np.minimum(level, 0.0)
 
 
 def _phase_variable(
@@ -411,6 +453,7 @@ def replay(
     pushed = pert is None or pert.push_impulse == 0.0
     ctl = ComputedTorque(nominal, options.gains, mu=mu)
     fast = BatchComputedTorque(nominal, options.gains)
+    soft = SoftContactComputedTorque(nominal, options.gains)
     feedforward = (
         FeedforwardPD(nominal, options.gains) if options.controller == "feedforward" else None
     )
@@ -434,7 +477,8 @@ def replay(
     results: list[checks.CheckResult] = list(
         reference_checks.check_reference(trajectory, biped, mu=mu)
     )
-    step_bounds: list[tuple[int, int, int]] = []  # (step, first sample, last sample)
+    step_bounds: list[tuple[int, int, int, list]] = []  # (step, first, last sample, phases)
+    held_sets: list[tuple[str, ...]] = []  # the contact set the controller holds, per sample
     fell = False
     failure = ""
     completed = 0
@@ -444,6 +488,7 @@ def replay(
         ref, duration, phase, event, landing = st.ref, st.duration, st.phase, st.event, st.landing
         first = len(rec["t"])
         touched = False
+        impacted = False
         row = st.row
         while True:
             if (
@@ -462,6 +507,32 @@ def replay(
                 failure = f"fell: hip below {_FALL_HEIGHT} m at t = {data.time:.4f} s"
                 fell = True
                 break
+            imp = st.impact if not impacted else None
+            if imp is not None and tau > _TOUCHDOWN_FRACTION * imp.t:
+                # the passive impact within the step
+                if imp.touches({c: data.site_xpos[site_ids[c]][2] for c in sites}):
+                    mujoco.mj_forward(m, data)
+                    resets.append(
+                        apply_impact(
+                            biped,
+                            data,
+                            step=k,
+                            reference_time=imp.t,
+                            held=imp.held,
+                            landing=imp.landing,
+                            hind=imp.hind,
+                        )
+                    )
+                    impacted = True
+                    step_start = data.time - imp.resume()  # the reference resumes after it
+                    continue
+                if tau > imp.t + _LATE_FRACTION * duration:
+                    fell = True
+                    failure = (
+                        f"missed impact: no contact of {imp.landing}"
+                        f" by {imp.t + _LATE_FRACTION * duration:.3f} s into step {k}"
+                    )
+                    break
             if landing is not None and tau > _TOUCHDOWN_FRACTION * duration:
                 # touchdown: the landing point reaches the level of the (soft-contact sunk)
                 # stance point
@@ -491,6 +562,8 @@ def replay(
                 raw = fast(Kinematics.from_data(cdata), qr, vr, ar, contacts, phase_row=row)[0]
                 ctrl = np.clip(raw, ctl.lo, ctl.hi)
                 fast_clipped += bool(np.any(ctrl != raw))
+            elif len(contacts) > 1 and row is None:  # MuJoCo's soft contacts plan the reactions
+                ctrl = soft(cdata, qr[0], vr[0], ar[0])
             else:
                 ctrl, _ = ctl(cdata, qr[0], vr[0], ar[0], contacts, phase_row=row)
             qr = qr[0]
@@ -507,6 +580,7 @@ def replay(
             rec["qref"].append(qr)
             rec["ctrl"].append(ctrl)
             rec["step"].append(k)
+            held_sets.append(contacts)
             rec["com"].append(np.array(data.subtree_com[1][[0, 2]]))
             for s, sid in site_ids.items():
                 points[s].append(np.array(data.site_xpos[sid][[0, 2]]))
@@ -529,7 +603,10 @@ def replay(
                 found = data.sensordata[adr] > 0
                 f = -data.sensordata[adr + 1 : adr + 4]  # ground reaction on the foot
                 forces[side].append([f[0], f[2]])
-                zmp[side].append(data.sensordata[adr + 7] if found else np.nan)
+                # the centre of pressure of a foot whose contacts carry no load is undefined
+                # (MuJoCo writes 0)
+                loaded = found and f[2] > _FORCE_TOL
+                zmp[side].append(data.sensordata[adr + 7] if loaded else np.nan)
             warn = _warnings(data)
             if warn or not np.all(np.isfinite(data.qvel)):
                 failure = f"MuJoCo diverged at t = {data.time:.4f} s: {warn or ['non-finite qvel']}"
@@ -538,7 +615,7 @@ def replay(
                 fell = True
                 break
         last = len(rec["t"])
-        step_bounds.append((k, first, last, ref.phases[0].contacts))
+        step_bounds.append((k, first, last, _segments(held_sets, first, last)))
         if fell:
             break
         if not touched:  # a step without reset event ended on time
@@ -588,6 +665,7 @@ def replay(
         fell=fell,
         failure=failure,
         clipped_steps=ctl.clipped_steps
+        + soft.clipped_steps
         + fast_clipped
         + (feedforward.clipped_steps if feedforward is not None else 0),
         wall_time=0.0,
@@ -599,78 +677,87 @@ def replay(
     return dataclasses.replace(result, checks=results, wall_time=time.perf_counter() - wall0)
 
 
+def _segments(held: list, first: int, last: int) -> list[tuple[int, int, tuple[str, ...]]]:
+    """The runs of one contact set among samples ``first:last``: (first, last, contacts) each."""
+    out: list[tuple[int, int, tuple[str, ...]]] = []
+    for i in range(first, last):
+        if out and held[i] == out[-1][2]:
+            out[-1] = (out[-1][0], i + 1, out[-1][2])
+        else:
+            out.append((i, i + 1, held[i]))
+    return out
+
+
 def _simulation_checks(
     biped: models.Biped, res: ReplayResult, bounds: list, *, mu: float
 ) -> list[checks.CheckResult]:
-    """Checks of the measured run; ``bounds`` holds (step, first, last sample, stance contacts)."""
+    """Checks of the measured run.
+
+    ``bounds`` holds (step, first sample, last sample, phases), the phases as the runs of one
+    held contact set, (first, last, contacts) each: the feet holding contacts are judged for
+    unilateral force, friction, slip and (flat) the ZMP; a foot holding none for clearance.
+    """
     out: list[checks.CheckResult] = []
     src = "simulation"
     dofs = biped.actuated_dofs
     names = [biped.joint_names[d] for d in dofs]
-    for k, first, last, stance in bounds:
+    p = {row.symbol: row.value for row in biped.parameters}
+    for k, first, last, phases in bounds:
         if last <= first:
             continue
         sl = slice(first, last)
         t = res.t[sl]
-        settle = t >= t[0] + _SETTLE if k else np.ones(t.size, bool)
-        stance_side = stance[0].split("_", 1)[0]
-        swing_side = "right" if stance_side == "left" else "left"
-        f = res.contact_forces[stance_side][sl]
-        out.append(
-            checks.unilateral(
-                t[settle],
-                f[settle, 1],
-                source=src,
-                step=k,
-                tol=_FORCE_TOL,
-                contact=f"{stance_side} foot",
-            )
-        )
-        out.append(
-            checks.friction_cone(
-                t[settle],
-                f[settle],
-                mu=mu,
-                source=src,
-                step=k,
-                tol=_FORCE_TOL,
-                contact=f"{stance_side} foot",
-            )
-        )
-        for site in stance:
-            x = res.contact_points[site][sl, 0]
-            out.append(checks.no_slip(t[settle], x[settle], tol=_SLIP_TOL, step=k, contact=site))
-        foot = biped.contact_sites[stance_side]
-        if len(foot) == 2 and set(stance) == set(foot):  # flat foot: Kaddar (14)
-            p = {row.symbol: row.value for row in biped.parameters}
-            ankle = _ankle_x(biped, res.qpos[sl], stance_side)
-            z = res.zmp[stance_side][sl]
-            ok = settle & np.isfinite(z)
-            out.append(
-                checks.zmp(
-                    t[ok],
-                    z[ok],
-                    ankle[ok],
-                    heel=p["l_p"],
-                    toe=p["l_d"],
-                    source=src,
-                    step=k,
-                    tol=1e-4,
+        for j, (a, b, stance) in enumerate(phases):
+            ts = res.t[a:b]
+            # transients after a reset (a later step) or an impact (a later phase) are not judged
+            settle = ts >= ts[0] + _SETTLE if (k or j) else np.ones(ts.size, bool)
+            sides = list(dict.fromkeys(c.split("_", 1)[0] for c in stance))
+            for side in sides:
+                f = res.contact_forces[side][a:b]
+                on = {"source": src, "step": k, "tol": _FORCE_TOL, "contact": f"{side} foot"}
+                out.append(checks.unilateral(ts[settle], f[settle, 1], **on))
+                out.append(checks.friction_cone(ts[settle], f[settle], mu=mu, **on))
+            for site in stance:
+                x = res.contact_points[site][a:b, 0]
+                out.append(
+                    checks.no_slip(ts[settle], x[settle], tol=_SLIP_TOL, step=k, contact=site)
                 )
-            )
-        swing_sites = biped.contact_sites[swing_side]
-        heights = np.min(np.stack([res.contact_points[s][sl, 1] for s in swing_sites]), axis=0)
-        interior = (t > t[0] + _SETTLE) & (np.arange(t.size) < t.size - 1)
-        out.append(
-            checks.clearance(
-                t[interior],
-                heights[interior],
-                source=src,
-                step=k,
-                tol=_GRAZE_TOL,
-                contact=f"{swing_side} foot",
-            )
-        )
+            for side in sides:
+                foot = biped.contact_sites[side]
+                if len(foot) == 2 and set(foot) <= set(stance):  # flat foot: Kaddar (14)
+                    ankle = _ankle_x(biped, res.qpos[a:b], side)
+                    z = res.zmp[side][a:b]
+                    ok = settle & np.isfinite(z)
+                    out.append(
+                        checks.zmp(
+                            ts[ok],
+                            z[ok],
+                            ankle[ok],
+                            heel=p["l_p"],
+                            toe=p["l_d"],
+                            source=src,
+                            step=k,
+                            tol=1e-4,
+                        )
+                    )
+            for side in ("left", "right"):
+                if side in sides or side not in biped.contact_sites:
+                    continue
+                swing_sites = biped.contact_sites[side]
+                heights = np.min(
+                    np.stack([res.contact_points[s][a:b, 1] for s in swing_sites]), axis=0
+                )
+                interior = (ts > ts[0] + _SETTLE) & (np.arange(a, b) < last - 1)
+                out.append(
+                    checks.clearance(
+                        ts[interior],
+                        heights[interior],
+                        source=src,
+                        step=k,
+                        tol=_GRAZE_TOL,
+                        contact=f"{side} foot",
+                    )
+                )
         err = res.qpos_ref[sl][:, dofs] - res.qpos[sl][:, dofs]
         out.append(checks.tracking(t, err, rms_tol=_RMS_TOL, max_tol=_MAX_TOL, step=k, names=names))
         hip = res.qpos[sl][:, biped.joint_index("rootz")] + biped.model.body("trunk").pos[2]
@@ -716,10 +803,12 @@ def _simulation_checks(
         d = dynamics.state(biped, r.qpos_after, r.qvel_after)
         hind = biped.contact_sites[r.hind.split("_", 1)[0]]  # every point of the leaving foot
         vz = min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in hind)
-        nxt = res.step == r.step + 1
+        # the leaving foot's swing: the next step after a reset that ends a step, the rest of
+        # the step after a passive impact within it
+        nxt = res.step == (r.step if r.mode == "impact" else r.step + 1)
         side = r.hind.split("_", 1)[0]
         window = nxt & (res.t >= r.time + _SETTLE)
-        if window.any():  # up to 80 % of the next step: its own touchdown is not a take-off failure
+        if window.any():  # up to 80 % of the swing: its own touchdown is not a take-off failure
             t_next = res.t[window]
             window &= res.t <= t_next[0] + 0.8 * (t_next[-1] - t_next[0])
         later = float(np.max(res.contact_forces[side][window, 1])) if window.any() else 0.0
@@ -757,11 +846,8 @@ def _takeoffs(
     out = []
     for r in resets:
         side = r.hind.split("_", 1)[0]
-        after = (
-            np.flatnonzero((step == r.step + 1) & (forces[side][:, 1] <= 0.0))
-            if forces[side].size
-            else []
-        )
+        swing = (step == r.step) & (t >= r.time) if r.mode == "impact" else step == r.step + 1
+        after = np.flatnonzero(swing & (forces[side][:, 1] <= 0.0)) if forces[side].size else []
         if len(after):
             out.append((r.step, float(t[after[0]])))
     return out

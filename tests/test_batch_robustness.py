@@ -130,7 +130,8 @@ def test_bad_batch_input_is_a_one_line_error(ballistic_gait, kwargs, message):
 
 
 def test_contact_sets_the_vectorised_controller_does_not_cover_run_per_copy():
-    """kaddar9 (heel + toe): double support and a flat foot go through `ComputedTorque`."""
+    """kaddar9 (heel + toe): double support and a flat foot are solved per copy, through
+    `SoftContactComputedTorque` as in `replay.replay`: the copy is bit-identical."""
     from gait_examples import kaddar9_gait
 
     gait = kaddar9_gait()
@@ -140,5 +141,4 @@ def test_contact_sets_the_vectorised_controller_does_not_cover_run_per_copy():
     run = replay_batch(gait, [Perturbation(qpos_noise=0.001), None], steps=1, record=[1])
     copy = run.copies[1]
     assert _same_states(single, copy) and copy.t.size == single.t.size >= 1
-    assert copy.fell and copy.failure == single.failure
-    assert copy.failure.startswith("controller torques diverged")
+    assert copy.fell == single.fell and copy.failure == single.failure

@@ -187,29 +187,92 @@ def test_passive_arms_zero_shoulder_torque_and_cyclic_conditions():
     assert np.ptp(np.r_[ev.ds.qpos[:, 9], ev.ss.qpos[:, 9]]) > 0.01
 
 
-def test_replay_of_active_optimum(active_gait):
-    """The optimum in MuJoCo: its reference checks hold; physics does not hold every check.
+def test_reference_contact_points_sit_on_the_floor_in_mujoco(active_gait):
+    """Every held heel and toe is on the floor and still, in MuJoCo's own kinematics.
 
-    Measured (see the model card): under computed torque the run diverges in the first double
-    support (the soft front-heel contact unloads while the rigid-contact solve still pins it);
-    under feedforward-plus-PD the biped walks several steps with swing-foot scuffing and slip,
-    then falls. This test pins what holds: the reference passes every model-based check, and the
-    feedforward replay completes whole steps (double support, toe impact, single support, heel
-    landing) before any failure.
+    The closed chains are exact wherever the optimiser lets the knee bend (knee_min): a closure
+    clamp once active there left the rear toe 0.5 mm above the floor in double support, which no
+    soft-contact replay can load.
+    """
+    traj = active_gait.trajectory(refine=10)
+    biped = active_gait.problem.biped
+    d = mujoco.MjData(biped.model)
+    where: dict[str, np.ndarray] = {}
+    for i, t in enumerate(traj.t):
+        d.qpos[:] = traj.qpos[i]
+        mujoco.mj_kinematics(biped.model, d)
+        phase = traj.phase_at(t)
+        for site in phase.contacts:
+            p = d.site(site).xpos[[0, 2]]
+            assert abs(p[1]) < 1e-9, (t, site, p)
+            key = f"{phase.t0}:{site}"
+            assert np.abs(p[0] - where.setdefault(key, p[0])) < 1e-9, (t, site)
+    assert len(where) == 4
+
+
+def test_replay_impact_map_is_the_optimisers(active_gait):
+    """The replay's passive impact (`replay.reset.apply_impact`) is eqs (3)-(5) of the optimum."""
+    from replay.reset import apply_impact
+
+    traj = active_gait.trajectory(refine=10)
+    biped = active_gait.problem.biped
+    ev = next(e for e in traj.events if e.kind == "impact")
+    i = int(np.flatnonzero(traj.t <= ev.t)[-1])
+    data = dynamics.state(biped, traj.qpos[i], np.asarray(ev.data["qvel_minus"]))
+    held = ("left_heel", "left_toe")
+    rec = apply_impact(
+        biped, data, step=0, reference_time=ev.t, held=held, landing="left_toe", hind="right_toe"
+    )
+    np.testing.assert_allclose(rec.qvel_after, ev.data["qvel_plus"], atol=1e-9)
+    assert np.abs(dynamics.contact_jacobian(biped, data, held) @ rec.qvel_after).max() < 1e-10
+    net = rec.ground_impulses["left_heel"] + rec.ground_impulses["left_toe"]
+    ref = np.asarray(ev.data["impulse_left_heel"]) + np.asarray(ev.data["impulse_left_toe"])
+    np.testing.assert_allclose(net, ref, rtol=1e-6, atol=1e-9)
+    assert min(r[1] for r in rec.ground_impulses.values()) > 0  # unilateral
+    rear = dynamics.contact_velocity(biped, data, ("right_heel", "right_toe"))
+    assert rear[:, 1].min() >= -1e-9  # the rear foot leaves the floor (take-off, 17)
+
+
+def test_replay_of_active_optimum_holds_every_check(active_gait):
+    """The optimum in MuJoCo for N = 10 steps under computed torque: every check holds.
+
+    The controller plans with MuJoCo's soft contacts (`replay.soft_contact`) in double support
+    and on the flat foot; each toe impact is the rigid impact map at the actual touchdown.
     """
     from replay.sim import replay
 
     traj = active_gait.trajectory(refine=10)
-    res = replay(traj, steps=3, controller="feedforward")
-    reference = [c for c in res.checks if c.source == "reference"]
-    assert reference and all(c.passed for c in reference), [
-        (c.name, c.detail, c.margin) for c in reference if not c.passed
-    ]
-    assert res.steps_completed >= 1
-    assert res.report()["options"]["controller"] == "feedforward"
-    ct = replay(traj, steps=1)
-    assert ct.report()["options"]["controller"] == "computed-torque"
-    assert isinstance(ct.passed, bool) and (ct.passed or ct.failure)
+    res = replay(traj, steps=10)
+    failed = [(c.name, c.step, c.detail) for c in res.checks if not c.passed]
+    assert res.passed and not failed, failed
+    assert res.steps_completed == 10 and not res.fell
+    assert res.report()["options"]["controller"] == "computed-torque"
+    # one toe impact per step, within a few milliseconds of the reference's
+    impacts = [r for r in res.resets if r.mode == "impact"]
+    assert [r.step for r in impacts] == list(range(10))
+    starts = {k: res.t[res.step == k][0] for k in range(10)}
+    lags = [r.time - starts[r.step] - r.reference_time for r in impacts]
+    assert max(abs(x) for x in lags) < 0.02
+    # every simulation check was evaluated on both phases of every step
+    names = {(c.name, c.step) for c in res.checks if c.source == "simulation"}
+    for k in range(10):
+        assert {("no_slip", k), ("zmp", k), ("clearance", k), ("takeoff", k)} <= names
+
+
+def test_batch_replay_of_the_optimum_is_bit_identical(active_gait):
+    """`replay.batch` takes the toe impacts and the soft-contact computed torque as
+    `replay.replay` does: an unperturbed copy beside a perturbed one is bit-identical."""
+    from replay.batch import replay_batch
+    from replay.perturb import Perturbation
+    from replay.sim import replay
+
+    traj = active_gait.trajectory(refine=10)
+    single = replay(traj, steps=2)
+    run = replay_batch(traj, [Perturbation(qpos_noise=0.001), None], steps=2, record=[1])
+    copy = run.copies[1]
+    assert copy.t.size == single.t.size and not copy.fell and single.steps_completed == 2
+    for name in ("t", "qpos", "qvel", "qpos_ref", "ctrl"):
+        assert np.array_equal(getattr(copy, name), getattr(single, name)), name
 
 
 @pytest.mark.parametrize("arms", ["bound", "active"])

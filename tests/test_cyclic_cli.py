@@ -193,3 +193,45 @@ def test_generate_cyclic_end_to_end_with_the_real_optimiser(tmp_path):
     )
     assert res.returncode == 0, res.stderr
     assert GaitTrajectory.load(tmp_path / "g.npz").provenance.costs["C_Gamma"] > 0
+
+
+def test_multi_start_tries_distinct_starts_and_keeps_the_best(monkeypatch):
+    """`solve_cyclic(starts=N)`: the warm start and cold starts 0..N-1, duplicates skipped."""
+    tried = []
+    real = cyclic.optimize
+
+    def spy(problem, x0=None, **kwargs):
+        tried.append((problem.arms, None if x0 is None else x0.copy()))
+        return real(problem, x0, **kwargs)
+
+    monkeypatch.setattr(cyclic, "optimize", spy)
+    gait, label = sweep.solve_cyclic("active", 1.0, maxiter=0, starts=3)
+    assert len(tried) == 3 and label in ("cold", "start-1", "start-2")
+    problem = cyclic.problem_for("active", speed=1.0)
+    others = [cyclic.optimize(problem, cyclic.start_point(problem, j), maxiter=0) for j in range(3)]
+    best = others[0]
+    for g in others[1:]:
+        best = sweep._cyclic_better(best, g)
+    assert gait.cost == best.cost
+    tried.clear()
+    # bound arms have no arm phase: start 1 (the other arm phase) is start 0, and is skipped
+    sweep.solve_cyclic("bound", 1.0, maxiter=0, starts=2)
+    assert len(tried) == 1
+    tried.clear()
+    # one start: a cold start only when the warm one ends infeasible
+    warm = cyclic.optimize(problem, cyclic.start_point(problem, 1), maxiter=0)
+    tried.clear()
+    gait, label = sweep.solve_cyclic("active", 1.0, maxiter=0, x0=warm.x)
+    assert len(tried) == (1 if warm.feasible else 2)
+    assert label in (("warm",) if warm.feasible else ("warm", "cold-retry"))
+
+
+def test_start_points_differ_in_step_length_and_arm_phase():
+    problem = cyclic.problem_for("active", speed=1.0)
+    names = problem.layout.names
+    x0, x1, x2 = (problem.layout.unpack(cyclic.start_point(problem, j)) for j in range(3))
+    assert x1["d"] == x0["d"] and x1["a6@Tds"] == -x0["a6@Tds"] != 0
+    assert x2["d"] == pytest.approx(0.8 * x0["d"]) and x2["a6@Tds"] == x0["a6@Tds"]
+    assert len(names) == 27
+    with pytest.raises(ValueError, match="start must lie in"):
+        cyclic.start_point(problem, len(cyclic.STARTS))

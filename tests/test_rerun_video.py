@@ -200,8 +200,11 @@ def test_a_footed_run_that_falls(tmp_path):
     """kaddar9 (heel + toe): box feet, the support interval and the failure are recorded."""
     from gait_examples import kaddar9_gait
 
+    from replay.perturb import Perturbation
+
     gait = kaddar9_gait()
-    result = replay.replay(gait, steps=1)
+    push = Perturbation(push_impulse=100.0, push_step=0, push_phase=0.1)  # topples it
+    result = replay.replay(gait, steps=1, perturbation=push)
     assert result.fell and result.t.size >= 1
     path = rerun_log.write_rrd(result, tmp_path / "k9.rrd", reference=gait)
     batches = _batches(path)
@@ -219,7 +222,7 @@ def test_a_footed_run_that_falls(tmp_path):
     heel, toe = d.site("left_heel").xpos, d.site("left_toe").xpos
     np.testing.assert_allclose(np.array(strips[on[0]][0])[:, 0], [heel[0], toe[0]], atol=1e-5)
     _, text = _temporal(batches["/events"], "TextLog:text")
-    assert any(r[0].startswith("run ended early: controller torques diverged") for r in text)
+    assert any(r[0].startswith("run ended early: fell: hip below") for r in text)
 
 
 def test_logging_ten_steps_takes_well_under_a_second(replay_10, ballistic_gait, tmp_path):

@@ -76,11 +76,36 @@ def _stance(geo: ks.Geometry, hip: tuple[float, float]) -> tuple[float, float]:
     return float(cl.a5[0]), float(cl.a4[0])
 
 
-def initial_guess(problem: StepProblem, *, d: float | None = None) -> np.ndarray:
+#: The starts of a multi-start (`start_point`): step-length factor and arm-swing sign (relative
+#: to `initial_guess`'s default arm phase).
+STARTS = ((1.0, 1.0), (1.0, -1.0), (0.8, 1.0), (1.2, 1.0), (0.8, -1.0), (1.2, -1.0))
+
+#: The default arm phase of `initial_guess` per arm mode. Measured at V = 1 m/s: active arms
+#: started with +1 stop infeasible at the iteration limit (C_Gamma 610, clearance -4.8e-4), with
+#: -1 they reach the optimum (601) in 19 iterations; passive arms are kept at +1.
+ARM_SIGN = {"active": -1.0, "passive": 1.0, "bound": 1.0}
+
+
+def start_point(problem: StepProblem, j: int) -> np.ndarray:
+    """Start ``j`` of a multi-start: `initial_guess` with `STARTS` [j] (0 is the default)."""
+    if not 0 <= j < len(STARTS):
+        raise ValueError(f"start must lie in [0, {len(STARTS) - 1}], got {j}")
+    factor, sign = STARTS[j]
+    d0 = 0.45 * np.sqrt(problem.speed)
+    return initial_guess(
+        problem, d=None if j == 0 else factor * d0, arm_sign=sign * ARM_SIGN[problem.arms]
+    )
+
+
+def initial_guess(
+    problem: StepProblem, *, d: float | None = None, arm_sign: float | None = None
+) -> np.ndarray:
     """A walking-like start: the hip 0.80 m high, the stance leg swept under it at V.
 
-    The step length defaults to 0.45 m scaled as V^0.5 (longer steps at higher speed).
+    The step length defaults to 0.45 m scaled as V^0.5 (longer steps at higher speed);
+    ``arm_sign`` (default `ARM_SIGN` of the arm mode) -1 swings the arms the other way.
     """
+    arm_sign = ARM_SIGN[problem.arms] if arm_sign is None else float(arm_sign)
     geo = ks.Geometry.kaddar9()
     v_ = problem.speed
     d = 0.45 * np.sqrt(v_) if d is None else d
@@ -100,6 +125,8 @@ def initial_guess(problem: StepProblem, *, d: float | None = None) -> np.ndarray
         "a6@T": 0.2, "a7@T": -0.2, "a6d@T": 0.0, "a7d@T": 0.0,
         "a6@0": -0.2, "a7@0": 0.2, "a6d@0": 0.0, "a7d@0": 0.0,
     }  # fmt: skip
+    if arm_sign != 1.0:
+        vals.update({n: arm_sign * v for n, v in vals.items() if n[:2] in ("a6", "a7")})
     return problem.layout.pack(vals)
 
 

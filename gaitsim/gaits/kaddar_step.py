@@ -47,7 +47,11 @@ __all__ = [
     "rotate",
 ]
 
-_CLAMP = 1e-3  # |cos| bound of the knee half-angle: keeps the closure Jacobian regular
+# |cos| bound of the knee half-angle: keeps the closure Jacobian regular out of reach. It must
+# stay inactive wherever the knee is bent by the optimiser's knee_min (0.05 rad: 1 - cos 0.025
+# = 3.1e-4): a bound of 1e-3 was active there, left the rear toe 0.5 mm above the floor in
+# double support, and no soft-contact replay could load it.
+_CLAMP = 1e-7
 CHAIN = ("phi1", "phi2", "a1", "a2", "a3", "a4", "a5", "a6", "a7")
 
 

@@ -17,8 +17,8 @@
         <geom type="capsule" contype="0" conaffinity="0" group="2" density="0"/>
       </default>
       <default class="collision">
-        <!-- heel and toe contact points: spheres of radius 5 mm whose bottoms lie on the sole -->
-        <geom type="sphere" size="0.005" contype="1" conaffinity="2" condim="3" group="3"
+        <!-- heel and toe contact points: spheres of radius 0.5 mm whose bottoms lie on the sole -->
+        <geom type="sphere" size="0.0005" contype="1" conaffinity="2" condim="3" group="3"
               friction="0.7 0.005 0.0001" rgba="0.2 0.2 0.2 1"/>
       </default>
       <default class="free">
@@ -60,8 +60,8 @@
             <inertial pos="0.0135 0 -0.03212" mass="0.678" diaginertia="0.00175 0.00175 0.000175"/>
             <geom name="left_foot" class="visual" type="box" size="0.1035 0.04 0.025" pos="0.0315 0 -0.03925"
                   rgba="0.35 0.55 0.85 1"/>
-            <geom name="left_heel" class="collision" pos="-0.072 0 -0.05925"/>
-            <geom name="left_toe" class="collision" pos="0.135 0 -0.05925"/>
+            <geom name="left_heel" class="collision" pos="-0.072 0 -0.06375"/>
+            <geom name="left_toe" class="collision" pos="0.135 0 -0.06375"/>
             <site name="left_ankle" pos="0 0 0"/>
             <site name="left_heel" pos="-0.072 0 -0.06425"/>
             <site name="left_toe" pos="0.135 0 -0.06425"/>
@@ -81,8 +81,8 @@
             <inertial pos="0.0135 0 -0.03212" mass="0.678" diaginertia="0.00175 0.00175 0.000175"/>
             <geom name="right_foot" class="visual" type="box" size="0.1035 0.04 0.025" pos="0.0315 0 -0.03925"
                   rgba="0.85 0.45 0.35 1"/>
-            <geom name="right_heel" class="collision" pos="-0.072 0 -0.05925"/>
-            <geom name="right_toe" class="collision" pos="0.135 0 -0.05925"/>
+            <geom name="right_heel" class="collision" pos="-0.072 0 -0.06375"/>
+            <geom name="right_toe" class="collision" pos="0.135 0 -0.06375"/>
             <site name="right_ankle" pos="0 0 0"/>
             <site name="right_heel" pos="-0.072 0 -0.06425"/>
             <site name="right_toe" pos="0.135 0 -0.06425"/>

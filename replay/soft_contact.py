@@ -1,0 +1,106 @@
+"""Computed torque through MuJoCo's own soft-contact inverse dynamics (`mujoco.mj_inverse`).
+
+`replay.controller.ComputedTorque` plans with rigid contacts: it asks for accelerations that
+hold every contact point still and splits the reactions by least torque. MuJoCo's contacts are
+soft: a reaction needs a penetration that grows with it, and the friction force a slip velocity
+that grows with it. On more than one contact point (double support, a flat foot) the rigid plan
+and the soft physics disagree by exactly those sub-millimetre motions, nothing in joint space
+feeds them back, and the run tips off a heel or a toe within tens of milliseconds (measured on
+the kaddar9 cyclic gaits, see its model card).
+
+This controller plans with the contact model the simulation uses. The actuated joints'
+accelerations are the computed-torque law ``qacc_ref + K_d (qvel_ref - qvel) + K_p (qpos_ref -
+qpos)``; the unactuated ones (the floating base, passive joints) are the unknowns, found by
+Newton's method so that the unactuated rows of MuJoCo's inverse dynamics ``qfrc_inverse`` vanish
+at the current state. The torques are the actuated rows. Since MuJoCo's forward and inverse
+dynamics agree for soft constraints, the simulation then realises the planned joint
+accelerations exactly, and the reactions (their split between the feet included) are MuJoCo's.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from gaitsim.models import Biped
+from replay.controller import Gains, ctrl_bounds, default_gains
+
+__all__ = ["SoftContactComputedTorque"]
+
+_TOL = 1e-9  # N or N*m: residual of the unactuated rows of qfrc_inverse
+_MAX_NEWTON = 30
+_FD_STEP = 1e-6  # m/s^2 or rad/s^2: finite-difference step of the unactuated accelerations
+
+
+class SoftContactComputedTorque:
+    """Computed torque for one biped with MuJoCo's inverse dynamics; see the module."""
+
+    def __init__(self, biped: Biped, gains: Gains | None = None):
+        self.biped = biped
+        self.gains = gains or default_gains()
+        self.act = np.asarray(biped.actuated_dofs)
+        self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
+        self.lo, self.hi = ctrl_bounds(biped)
+        self._bplus = np.linalg.pinv(np.asarray(biped.actuation_matrix))
+        self.calls = 0
+        self.clipped_steps = 0
+        self.worst_residual = 0.0
+
+    def _qfrc(self, data: mujoco.MjData, qacc: np.ndarray) -> np.ndarray:
+        data.qacc[:] = qacc
+        mujoco.mj_inverseSkip(self.biped.model, data, mujoco.mjtStage.mjSTAGE_VEL, 1)
+        return np.array(data.qfrc_inverse)
+
+    def __call__(
+        self,
+        data: mujoco.MjData,
+        qpos_ref: np.ndarray,
+        qvel_ref: np.ndarray,
+        qacc_ref: np.ndarray,
+    ) -> np.ndarray:
+        """Returns the torques (nu,) at the state in ``data`` (position and velocity stages).
+
+        ``data``'s acceleration-stage fields are overwritten (the next `mujoco.mj_step2`
+        recomputes them).
+        """
+        g, act, un = self.gains, self.act, self.unact
+        qacc = np.zeros(self.biped.nv)  # Newton starts from rest: no state between calls
+        qacc[act] = (
+            qacc_ref[act]
+            + g.kd * (qvel_ref[act] - data.qvel[act])
+            + g.kp * (qpos_ref[act] - data.qpos[act])
+        )
+        # Newton's method with backtracking on |residual|: the residual is the gradient of a
+        # strictly convex function of the unknowns (M is positive definite and the soft
+        # contacts' inverse is the gradient of a convex penalty), piecewise smooth where contacts
+        # switch or friction saturates, so the Jacobian is refreshed at every iteration
+        frc = self._qfrc(data, qacc)
+        res = frc[un]
+        size = float(np.max(np.abs(res)))
+        for _ in range(_MAX_NEWTON):
+            if size < _TOL:
+                break
+            jac = np.empty((un.size, un.size))
+            for j, dof in enumerate(un):
+                probe = qacc.copy()
+                probe[dof] += _FD_STEP
+                jac[:, j] = (self._qfrc(data, probe)[un] - res) / _FD_STEP
+            step = np.linalg.lstsq(jac, res, rcond=None)[0]
+            alpha = 1.0
+            while True:
+                trial = qacc.copy()
+                trial[un] -= alpha * step
+                frc_t = self._qfrc(data, trial)
+                size_t = float(np.max(np.abs(frc_t[un])))
+                if size_t < size or alpha < 1e-4:
+                    break
+                alpha *= 0.5
+            if size_t >= size:
+                break  # no progress along Newton's direction
+            qacc, frc, res, size = trial, frc_t, frc_t[un], size_t
+        self.worst_residual = max(self.worst_residual, float(np.max(np.abs(frc[un]))))
+        raw = self._bplus @ frc
+        ctrl = np.clip(raw, self.lo, self.hi)
+        self.calls += 1
+        self.clipped_steps += bool(np.any(ctrl != raw))
+        return ctrl
