@@ -58,6 +58,7 @@ from replay.sim import (
     ReplayOptions,
     _set_friction,
     _Step,
+    touches,
 )
 from replay.soft_contact import SoftContactComputedTorque
 
@@ -318,6 +319,7 @@ def replay_batch(
             st = info(int(kk))
             tau = t_now[g] - start[g]
             xpos = f["site_xpos"][g]
+            z = {c: xpos[:, i, 2] for c, i in sid.items()}  # contact-point heights per copy
             fall = xpos[:, hip, 2] < _FALL_HEIGHT
             go = ~fall
             for i in g[fall]:
@@ -325,7 +327,7 @@ def replay_batch(
             imp = st.impact
             if imp is not None:  # the passive impact within the step, as `replay.replay`
                 pending = go & ~impacted[g] & (tau > _TOUCHDOWN_FRACTION * imp.t)
-                hit = pending & imp.touches({c: xpos[:, sid[c], 2] for c in sid})
+                hit = pending & imp.touches(z)
                 for i in g[hit]:
                     d = load_copy(i)
                     mujoco.mj_forward(sims[i].model, d)
@@ -354,11 +356,8 @@ def replay_batch(
                     )
             if st.landing is not None:
                 stance = (st.phase or st.ref.phases[-1]).contacts
-                level = np.min(np.stack([xpos[:, sid[c], 2] for c in stance]), axis=0)
                 touch = (
-                    go
-                    & (tau > _TOUCHDOWN_FRACTION * st.duration)
-                    & (xpos[:, sid[st.landing], 2] <= np.minimum(level, 0.0))
+                    go & (tau > _TOUCHDOWN_FRACTION * st.duration) & touches(z, stance, st.landing)
                 )
                 go &= ~touch
                 for i in g[touch]:

@@ -210,26 +210,22 @@ def apply_impact(
 ) -> ResetRecord:
     """A passive rigid impact at the actual touchdown, on ``data`` in place.
 
-    The impact map of Kaddar et al. (2015) eqs (3)-(5) at the actual state: finite torques, so
-    no joint impulses; ground impulses on the contact points ``held`` after the impact (the
-    landing foot) with ``J_held qvel+ = 0``, the leaving foot (``hind``) free:
+    `gaitsim.dynamics.impact_map`, Kaddar et al. (2015) eqs (3)-(5), at the actual state: finite
+    torques, so no joint impulses; ground impulses on the contact points ``held`` after the
+    impact (the landing foot) with ``J_held qvel+ = 0``, the leaving foot (``hind``) free:
     ``M (qvel+ - qvel-) = J_held^T I``. The impulses of a flat foot's two points are split as
     its net impulsive wrench fixes them: the normal parts by the moment, the tangential part in
     proportion to the normal ones (the split the friction check judges most favourably). The
     checks of the replay judge the record: unilateral and friction-cone impulses, and the take-off
     of ``hind`` (its points' vertical velocity after the impact).
     """
-    m = dynamics.mass_matrix(biped, data)
-    jac = dynamics.contact_jacobian(biped, data, held)
-    qvel_before = np.array(data.qvel)
-    minv_jt = np.linalg.solve(m, jac.T)
-    lam, *_ = np.linalg.lstsq(jac @ minv_jt, -jac @ qvel_before, rcond=None)
-    qvel_after = qvel_before + minv_jt @ lam
-    points = lam.reshape(-1, 2).copy()
+    impact = dynamics.impact_map(biped, data, held)
+    qvel_before = impact.qvel_before
+    points = np.array(impact.impulses)
     normal = points[:, 1]
     if points.shape[0] > 1 and np.all(normal > 0):
         points[:, 0] = points[:, 0].sum() * normal / normal.sum()
-    data.qvel[:] = qvel_after
+    data.qvel[:] = impact.qvel_after
     mujoco.mj_forward(biped.model, data)
     zeros = np.zeros(biped.nu)
     return ResetRecord(
@@ -238,7 +234,7 @@ def apply_impact(
         reference_time=float(reference_time),
         mode="impact",
         qvel_before=qvel_before,
-        qvel_target=qvel_after,
+        qvel_target=impact.qvel_after,
         qvel_after=np.array(data.qvel),
         qpos_after=np.array(data.qpos),
         I_minus=zeros,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -361,12 +362,17 @@ class Impact:
         return float(np.nextafter(self.t, np.inf))
 
     def touches(self, z: Any) -> Any:
-        """Whether the landing point reaches the level of the (soft-contact sunk) held points.
+        """`touches` of the landing point against the points held before the impact."""
+        return touches(z, self.before, self.landing)
 
-        ``z`` maps site names to heights (scalars, or arrays over copies).
-        """
-        level = np.min(np.stack([np.asarray(z[c]) for c in self.before]), axis=0)
-        return np.asarray(z[self.landing]) <= np.minimum(level, 0.0)
+
+def touches(z: Any, held: Sequence[str], point: str) -> Any:
+    """Whether ``point`` reaches the level of the (soft-contact sunk) ``held`` points, or 0.
+
+    ``z`` maps site names to heights (scalars, or arrays over copies).
+    """
+    level = np.min(np.stack([np.asarray(z[c]) for c in held]), axis=0)
+    return np.asarray(z[point]) <= np.minimum(level, 0.0)
 
 
 def _phase_variable(
@@ -468,6 +474,10 @@ def replay(
     wrench = np.zeros(6)
     point_forces: dict[str, list] = {s: [] for s in sites}
     dt = m.opt.timestep
+
+    def heights() -> dict[str, float]:
+        return {s: data.site_xpos[sid][2] for s, sid in site_ids.items()}
+
     rec: dict[str, list] = {k: [] for k in ("t", "qpos", "qvel", "qref", "ctrl", "step", "com")}
     forces = {side: [] for side in ("left", "right")}
     zmp = {side: [] for side in ("left", "right")}
@@ -510,7 +520,7 @@ def replay(
             imp = st.impact if not impacted else None
             if imp is not None and tau > _TOUCHDOWN_FRACTION * imp.t:
                 # the passive impact within the step
-                if imp.touches({c: data.site_xpos[site_ids[c]][2] for c in sites}):
+                if imp.touches(heights()):
                     mujoco.mj_forward(m, data)
                     resets.append(
                         apply_impact(
@@ -534,12 +544,8 @@ def replay(
                     )
                     break
             if landing is not None and tau > _TOUCHDOWN_FRACTION * duration:
-                # touchdown: the landing point reaches the level of the (soft-contact sunk)
-                # stance point
-                level = min(
-                    data.site_xpos[site_ids[c]][2] for c in (phase or ref.phases[-1]).contacts
-                )
-                if data.site_xpos[site_ids[landing]][2] <= min(level, 0.0):
+                stance = (phase or ref.phases[-1]).contacts
+                if touches(heights(), stance, landing):
                     touched = True
                     break
             if landing is None and tau >= duration - 0.5 * dt:

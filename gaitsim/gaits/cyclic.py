@@ -91,10 +91,14 @@ def start_point(problem: StepProblem, j: int) -> np.ndarray:
     if not 0 <= j < len(STARTS):
         raise ValueError(f"start must lie in [0, {len(STARTS) - 1}], got {j}")
     factor, sign = STARTS[j]
-    d0 = 0.45 * np.sqrt(problem.speed)
     return initial_guess(
-        problem, d=None if j == 0 else factor * d0, arm_sign=sign * ARM_SIGN[problem.arms]
+        problem, d=factor * _default_d(problem.speed), arm_sign=sign * ARM_SIGN[problem.arms]
     )
+
+
+def _default_d(speed: float) -> float:
+    """The start's step length, m: 0.45 m scaled as V^0.5 (longer steps at higher speed)."""
+    return 0.45 * np.sqrt(speed)
 
 
 def initial_guess(
@@ -108,7 +112,7 @@ def initial_guess(
     arm_sign = ARM_SIGN[problem.arms] if arm_sign is None else float(arm_sign)
     geo = ks.Geometry.kaddar9()
     v_ = problem.speed
-    d = 0.45 * np.sqrt(v_) if d is None else d
+    d = _default_d(v_) if d is None else d
     d = float(np.clip(d, 0.3, 0.75))
     back, front = -0.27 * d, 0.38 * d
     height = 0.80 - 0.05 * max(0.0, d - 0.45) / 0.3
