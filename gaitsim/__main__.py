@@ -2,6 +2,6 @@
 
 import sys
 
-from gaitsim.cli import main
+from gaitsim.app.cli import main
 
 sys.exit(main())

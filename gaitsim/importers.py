@@ -25,6 +25,10 @@ line per sample; lines starting with ``#`` are comments and blank lines are skip
 MATLAB v4/v5/v7 files read with `scipy.io.loadmat`; v7.3 (HDF5) files are rejected with a hint.
 Only real numeric vectors and the two char variables are read; cells, structs, objects, sparse,
 logical and complex variables are rejected, so nothing beyond plain numbers is ever decoded.
+
+Size: CSV and MAT share the column resolution, the unit and stance handling and the
+derivative rules; the MAT reader adds a structural pre-check of the v5 tags (scipy's reader
+can crash on corrupt tags), which is most of the length.
 """
 
 from __future__ import annotations
@@ -163,7 +167,11 @@ def _build(
     generator: str,
     file_format: str,
 ) -> GaitTrajectory:
-    """Maps named (N,) float arrays onto the model's coordinates and builds the trajectory."""
+    """Maps named (N,) float arrays onto the model's coordinates and builds the trajectory.
+
+    Size: every column rule of the module docstring in the order it is documented (positions,
+    units, stance mapping, rates, torques, forces), each with its one-line error.
+    """
     biped = _load_biped(model, variant or {})
     if units is None:
         raise TrajectoryError(

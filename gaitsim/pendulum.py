@@ -7,6 +7,8 @@ checks masses, COM positions, inertias and the shoulder spring of the compiled m
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import mujoco
 import numpy as np
 
@@ -58,3 +60,28 @@ def measure_arm_period(biped: Biped, *, amplitude: float = 0.01, periods: int = 
     if len(crossings) < 2:
         raise ValueError("the arm did not oscillate")
     return float(np.mean(np.diff(crossings)))
+
+
+def resonant_springs(
+    period: Callable[[float], float], T: float, k_max: float, n_max: int = 12
+) -> list[tuple[int, float]]:
+    """The springs k_n at which 2T = n T_o(k) (eq. 23), from T_o(k) of eq. (22).
+
+    1/T_o^2 = (m g l + k) / (4 pi^2 I_s) is linear in k, so two evaluations of ``period`` fix it.
+    Returns (n, k_n) for the k_n in [0, k_max].
+    """
+    a = 1.0 / period(0.0) ** 2
+    slope = (1.0 / period(1.0) ** 2 - a) / 1.0
+    out = []
+    for n in range(1, n_max + 1):
+        k = ((n / (2.0 * T)) ** 2 - a) / slope
+        if 0.0 <= k <= k_max:
+            out.append((n, k))
+    return out
+
+
+def kaddar9_arm_period(k: float) -> float:
+    """T_o(k) of a kaddar9 arm with shoulder spring k (Kaddar et al. 2015, eq. 22), s."""
+    from gaitsim import models
+
+    return float(models.summary(models.load_model("kaddar9", arms="passive", k=k))["arm_period"])

@@ -5,7 +5,8 @@ contact-consistent computed torque (planned with MuJoCo's soft contacts wherever
 point holds) with impulsive velocity resets and passive impact maps at the actual touchdowns, and
 judges the reference and the measured run with `gaitsim.checks`. `replay.write_rrd` logs the
 result to a Rerun recording and `replay.render_video` renders it offscreen to an ``.mp4``. It
-imports `gaitsim`; `gaitsim` never imports it.
+imports the core of `gaitsim` only (never a generator of `gaitsim.gaits`); of `gaitsim`, only
+the application layer `gaitsim.app` imports it (tests/test_layers.py checks both).
 """
 
 from __future__ import annotations

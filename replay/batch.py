@@ -146,6 +146,9 @@ def replay_batch(
 
     Raises:
         TrajectoryError: bad arguments, or a trajectory that cannot be chained.
+
+    Size: the batched stepping loop with its event logic; it is merged with `replay.replay`
+    into one engine for 1..N copies in the replay-engine rewrite.
     """
     wall0 = time.perf_counter()
     options = ReplayOptions(

@@ -29,6 +29,9 @@ Entities (world frame: x forward, y left, z up, m):
 ``/events``                         touchdowns, impulsive resets, check failures (text log)
 ``/report``                         the check table (markdown)
 ==================================  ========================================================
+
+Size: the entities logged and the blueprint that lays them out must name the same paths;
+they are kept in one module so that a panel can never point at an entity never logged.
 """
 
 from __future__ import annotations

@@ -12,9 +12,8 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from gaitsim import dynamics
+from gaitsim import dynamics, impulsive
 from gaitsim.errors import GaitsimError
-from gaitsim.gaits import impulsive
 from gaitsim.models import Biped
 
 __all__ = ["ResetRecord", "apply_impact", "apply_reset", "target_velocity"]

@@ -1,4 +1,8 @@
-"""The physics replay: track a reference gait in MuJoCo over N chained steps and judge it."""
+"""The physics replay: track a reference gait in MuJoCo over N chained steps and judge it.
+
+Size: the stepping loop, its options and result and the per-phase checks of one replay;
+the loop is shared with `replay.batch` in the replay-engine rewrite (one engine for 1..N copies).
+"""
 
 from __future__ import annotations
 
@@ -10,7 +14,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from gaitsim import checks, dynamics, models
+import gaitsim
+from gaitsim import checks, dynamics, jsonio, models
 from gaitsim.errors import GaitsimError, PhysicsDivergenceError, TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
 from replay import reference_checks
@@ -198,9 +203,10 @@ class ReplayResult:
     def report(self) -> dict[str, Any]:
         """Returns the machine-readable report (JSON data, deterministic for identical inputs)."""
         err = self.tracking_error()
-        return _jsonable(
+        return jsonio.to_jsonable(
             {
                 "passed": self.passed,
+                "versions": gaitsim.versions(),
                 "model": self.model,
                 "variant": dict(self.variant),
                 "options": {
@@ -235,24 +241,6 @@ class ReplayResult:
                 "samples": int(self.t.size),
             }
         )
-
-
-def _jsonable(value: Any) -> Any:
-    """Plain JSON data: numpy scalars and arrays converted, non-finite floats as strings."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, np.bool_ | bool):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        v = float(value)
-        return v if np.isfinite(v) else str(v)
-    return value
 
 
 @dataclasses.dataclass(frozen=True)
@@ -428,6 +416,9 @@ def replay(
     Raises:
         TrajectoryError: bad options, or a trajectory that cannot be chained.
         PhysicsDivergenceError: MuJoCo reported a warning (diverging simulation).
+
+    Size: the stepping loop with its event logic (touchdowns, impacts, resets, pushes, falls,
+    divergence); merged with `replay.batch` into one engine in the replay-engine rewrite.
     """
     options = dataclasses.replace(options or ReplayOptions(), **kwargs)
     if options.steps > 1 and trajectory.cyclic is None:
@@ -644,8 +635,12 @@ def replay(
                 pulse_width=options.pulse_width,
                 mu=mu,
             )
-        except GaitsimError as exc:  # pragma: no cover - reported as a failed check below
-            raise PhysicsDivergenceError(f"impulsive reset failed at step {k}: {exc}") from exc
+        except GaitsimError as exc:  # the run ends here: a failed run, with its cause
+            failure = f"impulsive reset failed at step {k}: {exc}"
+            if options.strict:
+                raise PhysicsDivergenceError(failure) from exc
+            fell = True
+            break
         resets.append(record)
         completed += 1
         step_start = data.time
@@ -698,6 +693,8 @@ def _simulation_checks(
     biped: models.Biped, res: ReplayResult, bounds: list, *, mu: float
 ) -> list[checks.CheckResult]:
     """Checks of the measured run.
+
+    Size: one block per check of the table in `gaitsim.checks`, per phase segment.
 
     ``bounds`` holds (step, first sample, last sample, phases), the phases as the runs of one
     held contact set, (first, last, contacts) each: the feet holding contacts are judged for

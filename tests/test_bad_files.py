@@ -24,7 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from gaitsim import cli
+from gaitsim.app import cli
 from gaitsim.errors import TrajectoryError
 from gaitsim.importers import import_file
 from gaitsim.trajectory import GaitTrajectory

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from gaitsim import dynamics, models
+from gaitsim import dynamics, impulsive, models
 from gaitsim.errors import ModelError
-from gaitsim.gaits import ballistic, impulsive
+from gaitsim.gaits import ballistic
 
 L, T, A = 0.45, 0.5, np.radians(36.8)
 
@@ -135,7 +135,7 @@ def test_finite_pulse_work_converges_to_the_impulsive_formula(biped, support):
     widths = [1.25e-3, 6.25e-4, 3.125e-4, 1.5625e-4]
     errors = []
     for width in widths:
-        work, qvel = impulsive.pulse_work(biped, support, width=width, steps=200)
+        work, qvel = ballistic.pulse_work(biped, support, width=width, steps=200)
         errors.append(abs(work - support.W))
     assert all(e2 < e1 for e1, e2 in zip(errors, errors[1:], strict=False))
     assert errors[-1] < 1e-3 * support.W
@@ -193,7 +193,7 @@ def test_bad_problem_parameters(biped):
 
 def test_interior_optimum_and_shorter_T_gives_smaller_optimal_amplitude():
     """Aoustin sec. V with the `winter` set (results/aoustin7_arm_swing.csv has the full curves)."""
-    from gaitsim.gaits import arm_swing
+    from gaitsim.app import arm_swing
 
     vertices = {}
     for t_step in (0.45, 0.5):

@@ -5,7 +5,7 @@ import pytest
 
 @pytest.mark.slow
 def test_bench_quick_reports_every_ratio():
-    from gaitsim import bench
+    from gaitsim.app import bench
 
     report = bench.run(quick=True, repeats=1)
     assert report["replay"]["ratio_replay_over_raw"] > 0

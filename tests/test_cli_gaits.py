@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from gaitsim import cli
-from gaitsim.cli_commands import parse_range
+from gaitsim.app import cli
+from gaitsim.app.cli_common import parse_range
 
 
 def _run(*args, cwd=None):

@@ -13,9 +13,10 @@ import sys
 
 import pytest
 
-from gaitsim import cli, sweep
-from gaitsim.cli_cyclic import resonant_springs
+from gaitsim import sweep
+from gaitsim.app import cli
 from gaitsim.gaits import cyclic
+from gaitsim.pendulum import resonant_springs
 from gaitsim.trajectory import GaitTrajectory
 
 
@@ -165,7 +166,7 @@ def test_sweep_cyclic_bad_input_exit_2(tmp_path, capsys):
 
 
 def test_resonant_springs_solve_eq_23():
-    from gaitsim.cli_cyclic import arm_period
+    from gaitsim.pendulum import kaddar9_arm_period as arm_period
 
     for n, k in resonant_springs(arm_period, 0.55, 40.0):
         assert n * arm_period(k) == pytest.approx(2 * 0.55, rel=1e-9)

@@ -9,7 +9,9 @@ import pytest
 import scipy.io
 from gait_examples import aoustin7_gait, kaddar9_gait
 
-from gaitsim import cli, models
+import gaitsim
+from gaitsim import models
+from gaitsim.app import cli
 from gaitsim.errors import TrajectoryError
 from gaitsim.importers import from_columns, import_csv, import_file, import_mat
 from gaitsim.trajectory import Cyclic, GaitTrajectory, Phase
@@ -226,7 +228,7 @@ def test_cli_import_then_inspect(tmp_path, capsys):
         "double_support  [0, 0.15] s  left_heel, right_toe",
         "single_support  [0.15, 0.6] s  left_heel, left_toe",
         "mirror left/right, advance_x 0.5 m per step",
-        "import_csv (gaitsim 0.1.0)",
+        f"import_csv (gaitsim {gaitsim.__version__})",
         '"units": "deg"',
         "finite differences",
     ]:

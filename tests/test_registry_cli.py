@@ -6,7 +6,8 @@ import sys
 
 import pytest
 
-from gaitsim import cli, models
+from gaitsim import models
+from gaitsim.app import cli
 from gaitsim.errors import GaitsimError, ModelError
 
 

@@ -18,7 +18,8 @@ from conftest import REPO
 from rerun.chunk import RrdReader
 
 import replay
-from gaitsim import cli, dynamics, models
+from gaitsim import dynamics, models
+from gaitsim.app import cli
 from gaitsim.atomic import atomic_path
 from gaitsim.errors import TrajectoryError
 from replay import rerun_log, video

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import replay
-from gaitsim import cli
+from gaitsim.app import cli
 from gaitsim.errors import TrajectoryError
 from replay import robustness
 from replay.perturb import Perturbation

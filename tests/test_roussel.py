@@ -135,7 +135,9 @@ def test_trajectories_are_valid_single_support_steps(solved):
 
 def test_replay_verdict_reports_the_physics(solved):
     traj, _ = solved["fourier"]
-    v = roussel.replay_verdict(traj)
+    from gaitsim.app.pipelines import roussel_verdict
+
+    v = roussel_verdict(traj)
     assert set(v) == {"passed", "failed", "failure", "tracking_max_rad", "J_replay"}
     assert isinstance(v["passed"], bool) and np.isfinite(v["J_replay"])
 
@@ -168,7 +170,7 @@ def test_bad_problem_names_the_field():
 
 
 def test_cli_generate_and_table(tmp_path, capsys):
-    from gaitsim import cli_roussel
+    from gaitsim.app import cli_roussel
 
     parser = argparse.ArgumentParser()
     cli_roussel.add_commands(parser.add_subparsers())

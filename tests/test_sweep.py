@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from gaitsim import sweep
+from gaitsim.app import sweep
 from gaitsim.errors import ModelError
 
 

@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from gaitsim import models
-from gaitsim.gaits import ballistic, impulsive
+from gaitsim import impulsive, models
+from gaitsim.gaits import ballistic
 from gaitsim.trajectory import Cyclic, Event, GaitTrajectory, Phase, Provenance
 
 __all__ = ["BallisticGait", "generate_ballistic", "gait_from_solutions"]

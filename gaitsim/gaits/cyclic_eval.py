@@ -7,6 +7,9 @@ torques (double support: the r2x split of A.5-A.7 clipped to the friction cones)
 criterion (11) and the constraint values (13)-(18), each scaled to order one, ``>= 0`` when
 satisfied. Passive arms follow eq. (9) by RK4 from initial values that are optimisation
 variables, with the cyclic conditions (10) as equality constraints.
+
+Size: one evaluation of the optimiser's objective and constraints, in the order the paper
+builds them; splitting it would scatter the shared per-phase arrays.
 """
 
 from __future__ import annotations
@@ -199,10 +202,6 @@ def _terms(biped: Biped) -> _Terms:
         _TERMS.clear()
         _TERMS[key] = _Terms(biped)
     return _TERMS[key]
-
-
-def _grid(duration: float, n: int) -> np.ndarray:
-    return np.linspace(0.0, duration, 2 * n + 1)
 
 
 def _simpson(y: np.ndarray, duration: float) -> float:
@@ -400,11 +399,6 @@ def _ss_torques(problem: StepProblem, mm, h, jac, qacc):
 
 
 # --- the evaluation ---------------------------------------------------------------------------
-def _phase_samples(geo, chain, rates, accs, hip, reach, t, arms) -> PhaseSamples:
-    qpos, qvel, qacc = _assemble(geo, chain, rates, accs, hip, arms)
-    return PhaseSamples(t, qpos, qvel, qacc, chain, reach)
-
-
 def _with_arms(problem, terms, legs, t, ends, arm0):
     """MuJoCo samples of a phase from its leg motion and the arms of the mode.
 

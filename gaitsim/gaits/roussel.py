@@ -28,6 +28,10 @@ with finite-difference gradients.
 Each generator returns ``(trajectory, report)``: a `GaitTrajectory` with one single-support phase
 on ``left_tip`` whose ``ctrl`` are our motor torques from full inverse dynamics
 (`gaitsim.dynamics.inverse_dynamics`, stance tip held), and a JSON-able report.
+
+Size: the three parameterisations of one problem share its setup, its admissible set
+Omega_x, the solver wrapper and the packing into a trajectory, and Table I compares them; kept
+in one module so the comparison cannot drift apart.
 """
 
 from __future__ import annotations
@@ -59,7 +63,7 @@ __all__ = [
     "generate_fourier",
     "generate_pctc",
     "generate_polynomial",
-    "replay_verdict",
+    "paper_cost",
 ]
 
 METHODS = ("pctc", "polynomial", "fourier")
@@ -542,25 +546,9 @@ def _quad(t: np.ndarray, u: np.ndarray) -> float:
     return float(np.trapezoid(np.sum(u**2, axis=1), t))
 
 
-def replay_verdict(trajectory: GaitTrajectory) -> dict[str, Any]:
-    """Replays one step in MuJoCo (computed torque, ``steps=1``, ``clock="time"``).
-
-    Returns:
-        ``{"passed", "failed" (check names), "failure", "tracking_max_rad", "J_replay"}``, with
-        ``J_replay`` the paper's cost of the torques the simulation applied, N^2 m^2 s.
-    """
-    from replay.sim import replay
-
-    res = replay(trajectory, steps=1, clock="time")
-    rep = res.report()
-    u = PinnedRoussel.paper_torques(res.ctrl)
-    return {
-        "passed": bool(res.passed),
-        "failed": rep["failed"],
-        "failure": res.failure,
-        "tracking_max_rad": rep["tracking"]["max_rad"],
-        "J_replay": _quad(res.t, u) if res.t.size > 1 else float("nan"),
-    }
+def paper_cost(t: np.ndarray, ctrl: np.ndarray) -> float:
+    """The paper's cost J (eq. 4) of applied actuator torques ``ctrl`` (N, nu) at times ``t``."""
+    return _quad(t, PinnedRoussel.paper_torques(ctrl))
 
 
 def generate(
@@ -574,7 +562,7 @@ def generate(
     order: int = 5,
     harmonics: int = 4,
     maxiter: int = 300,
-    replay: bool = False,
+    verdict: Callable[[GaitTrajectory], dict[str, Any]] | None = None,
     log: IO[str] | None = None,
 ) -> tuple[GaitTrajectory, dict[str, Any]]:
     """Solves Problem 1 by one of the paper's methods.
@@ -589,7 +577,8 @@ def generate(
         order: polynomial order m.
         harmonics: Fourier order K.
         maxiter: SLSQP iteration limit.
-        replay: also replay the step in MuJoCo (`replay_verdict`).
+        verdict: a physics verdict of the step (e.g. the app's
+            `gaitsim.app.pipelines.roussel_verdict`), stored as ``report["replay"]``; None: none.
         log: stream for one progress line, or None.
 
     Returns:
@@ -646,8 +635,8 @@ def generate(
         report["node_theta"] = sol["node_theta"]
         report["controls"] = sol["controls"]
     traj = _trajectory(s, sol, method, report)
-    if replay:
-        report["replay"] = replay_verdict(traj)
+    if verdict is not None:
+        report["replay"] = verdict(traj)
     if log is not None:
         print(
             f"{method:<10} {dynamics:<10} J = {report['J']:.4g}  cpu {cpu:.2f} s"
@@ -695,7 +684,7 @@ def compare_methods(
     *,
     dynamics: str = "simplified",
     quick: bool = False,
-    replay: bool = True,
+    verdict: Callable[[GaitTrajectory], dict[str, Any]] | None = None,
     problem: Problem | None = None,
     integrator: str | None = None,
     log: IO[str] | None = None,
@@ -705,7 +694,7 @@ def compare_methods(
     Args:
         dynamics: ``"simplified"`` or ``"full"``.
         quick: small iteration limits (for tests and notebooks; the optimum is not converged).
-        replay: add the MuJoCo physics verdict of each optimum.
+        verdict: the physics verdict of each optimum (see `generate`); None: none.
         problem: the boundary problem; default `default_problem`.
         integrator: PCTC integrator; default the paper's ``"euler"`` for the simplified
             dynamics and ``"rk4"`` (2 substeps) for the full dynamics, where the explicit Euler
@@ -729,7 +718,7 @@ def compare_methods(
                 maxiter=maxiter,
                 integrator=integrator,
                 substeps=2,
-                replay=replay,
+                verdict=verdict,
                 log=log,
             )
         except GaitsimError as exc:  # a diverged solve is a result row, not a crash
@@ -749,7 +738,7 @@ def compare_methods(
                 }
             )
             continue
-        verdict = rep.get("replay", {})
+        physics = rep.get("replay", {})
         rows.append(
             {
                 "method": method,
@@ -764,8 +753,8 @@ def compare_methods(
                 "cpu_paper_s": paper["cpu"],
                 "cpu_ratio": rep["cpu_time"] / paper["cpu"],
                 "J_along_full": rep["J_along_full"],
-                "replay_passed": verdict.get("passed", ""),
-                "replay_failed": ";".join(verdict.get("failed", [])),
+                "replay_passed": physics.get("passed", ""),
+                "replay_failed": ";".join(physics.get("failed", [])),
             }
         )
     return rows

@@ -4,22 +4,24 @@
 ``gaitsim sweep cyclic`` runs chains of them along the speed (Figs. 6, 13, 18) or along the
 shoulder spring k at one speed (Fig. 12), each point warm-started from its neighbour, with the
 MuJoCo physics verdict beside the optimiser's cost. Wired into the existing ``generate`` and
-``sweep`` groups by `add_generate` and `add_sweep` (gaitsim/cli_commands.py).
+``sweep`` groups by `add_generate` and `add_sweep` (`gaitsim.app.cli_commands`).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import IO, Any
 
 import numpy as np
 
-from gaitsim.cli_roussel import _jsonable
+from gaitsim import jsonio, pendulum
+from gaitsim.app import plans
+from gaitsim.app.cli_common import executor_arguments, parse_range, sweep_options
 from gaitsim.errors import ModelError
 
-__all__ = ["add_generate", "add_sweep", "arm_period", "chains", "resonant_springs"]
+__all__ = ["add_generate", "add_sweep"]
 
 ARMS = ("active", "bound", "passive")
 PAPER_TOP_SPEED = {"arms": 2.1, "bound": 1.65}  # m/s, the paper's highest speeds (§4)
@@ -46,7 +48,6 @@ def _check_common(args: argparse.Namespace) -> None:
 
 # --- generate cyclic -----------------------------------------------------------------------------
 def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
-    from gaitsim.cli_commands import write_json_atomic
     from gaitsim.gaits import cyclic
 
     _check_common(args)
@@ -104,63 +105,12 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
             "costs": prov.costs,
             "solver": prov.solver,
         }
-        write_json_atomic(args.report, _jsonable(report))
+        jsonio.write_json(args.report, report)
         print(f"wrote {args.report}", file=out)
     return 0
 
 
 # --- sweep cyclic --------------------------------------------------------------------------------
-def chains(
-    arms: list[str],
-    ks: list[float],
-    speeds: list[float],
-    *,
-    k_scan: bool = False,
-    **extra: Any,
-) -> list[list[dict[str, Any]]]:
-    """The chains of a cyclic sweep, each point warm-started from the one before.
-
-    One chain per (arms, k) along increasing speed (bound only at k = 0), or with ``k_scan`` one
-    per arms along increasing k at the single speed. ``extra`` goes into every point.
-    """
-    plan = []
-    if k_scan:
-        for a in arms:
-            plan.append([{"arms": a, "k": k, "speed": speeds[0], **extra} for k in sorted(ks)])
-        return plan
-    for a in arms:
-        for k in ks:
-            if a == "bound" and k:
-                continue
-            plan.append([{"arms": a, "k": k, "speed": v, **extra} for v in sorted(speeds)])
-    return plan
-
-
-def resonant_springs(
-    period: Callable[[float], float], T: float, k_max: float, n_max: int = 12
-) -> list[tuple[int, float]]:
-    """The springs k_n at which 2T = n T_o(k) (eq. 23), from T_o(k) of eq. (22).
-
-    1/T_o^2 = (m g l + k) / (4 pi^2 I_s) is linear in k, so two evaluations of ``period`` fix it.
-    Returns (n, k_n) for the k_n in [0, k_max].
-    """
-    a = 1.0 / period(0.0) ** 2
-    slope = (1.0 / period(1.0) ** 2 - a) / 1.0
-    out = []
-    for n in range(1, n_max + 1):
-        k = ((n / (2.0 * T)) ** 2 - a) / slope
-        if 0.0 <= k <= k_max:
-            out.append((n, k))
-    return out
-
-
-def arm_period(k: float) -> float:
-    """T_o(k) of a kaddar9 arm (eq. 22), s."""
-    from gaitsim import models
-
-    return float(models.summary(models.load_model("kaddar9", arms="passive", k=k))["arm_period"])
-
-
 def _fmt(v: Any, spec: str, width: int) -> str:
     if v is None or v == "" or (isinstance(v, float) and math.isnan(v)):
         return f"{'-':>{width}}"
@@ -168,8 +118,7 @@ def _fmt(v: Any, spec: str, width: int) -> str:
 
 
 def _cmd_sweep(args: argparse.Namespace, out: IO[str]) -> int:
-    from gaitsim import sweep
-    from gaitsim.cli_commands import _sweep_options, parse_range
+    from gaitsim.app import sweep
 
     _check_common(args)
     arms = [a.strip() for a in args.arms.split(",") if a.strip()]
@@ -205,8 +154,8 @@ def _cmd_sweep(args: argparse.Namespace, out: IO[str]) -> int:
         raise ModelError(f"--starts must lie in [1, {len(STARTS)}], got {args.starts}")
     if args.starts > 1:  # points of earlier sweeps (one start) keep their keys
         extra["starts"] = args.starts
-    plan = chains(arms, ks, speeds, k_scan=k_scan, **extra)
-    rows = sweep.run_sweep("cyclic", plan, **_sweep_options(args))
+    plan = plans.cyclic_chains(arms, ks, speeds, k_scan=k_scan, **extra)
+    rows = sweep.run_sweep("cyclic", plan, **sweep_options(args))
     _table(rows, out, k_scan=k_scan, replay_steps=args.replay_steps)
     if k_scan:
         _resonances(rows, ks, out)
@@ -283,7 +232,7 @@ def _resonances(rows: list[dict[str, Any]], ks: list[float], out: IO[str]) -> No
     if not ok:
         return
     T = float(np.median([r["T"] for r in ok]))
-    marks = resonant_springs(arm_period, T, max(ks))
+    marks = pendulum.resonant_springs(pendulum.kaddar9_arm_period, T, max(ks))
     where = ", ".join(f"k{n} = {k:.2f}" for n, k in marks) or "none in the scanned range"
     print(
         f"\nresonances 2T = n T_o(k) (eq. 23) at the median T = {T:.3f} s: {where} N*m/rad"
@@ -332,8 +281,6 @@ def add_generate(gsub: argparse._SubParsersAction) -> None:
 
 def add_sweep(ssub: argparse._SubParsersAction) -> None:
     """Adds ``cyclic`` to the ``sweep`` group."""
-    from gaitsim.cli_commands import _executor_arguments
-
     p = ssub.add_parser(
         "cyclic", help="C_Gamma versus speed per arm mode, or versus k (Kaddar Figs. 6, 12, 13, 18)"
     )
@@ -358,5 +305,5 @@ def add_sweep(ssub: argparse._SubParsersAction) -> None:
         help="cold starts per point beside the chain's warm start (other step lengths and arm"
         " phases, the best kept; 1: a cold start only when the warm one ends infeasible)",
     )
-    _executor_arguments(p, default_output="cyclic.csv")
+    executor_arguments(p, default_output="cyclic.csv")
     p.set_defaults(func=_cmd_sweep)

@@ -1,20 +1,18 @@
 """CLI of the Roussel et al. (1998) comparison: ``compare-methods`` and ``generate-roussel``.
 
-``generate`` is an existing subparser group (gaitsim/cli_commands.py), so the single-method
+``generate`` is an existing subparser group (gaitsim/app/cli_commands.py), so the single-method
 generators live under their own top-level command ``generate-roussel pctc|polynomial|fourier``.
-Wire with ``cli_roussel.add_commands(sub)`` in gaitsim/cli.py.
+Wire with ``cli_roussel.add_commands(sub)`` in gaitsim/app/cli.py.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from collections.abc import Mapping
 from typing import IO
 
-import numpy as np
-
+from gaitsim import jsonio
+from gaitsim.app import pipelines
 from gaitsim.errors import ModelError
 from gaitsim.gaits import roussel
 
@@ -31,7 +29,7 @@ def _cmd_compare(args: argparse.Namespace, out: IO[str] | None = None) -> int:
     rows = roussel.compare_methods(
         dynamics=args.dynamics,
         quick=args.quick,
-        replay=not args.no_replay,
+        verdict=None if args.no_replay else pipelines.roussel_verdict,
         problem=_problem(args),
         integrator=args.integrator,
         log=sys.stderr,
@@ -46,19 +44,6 @@ def _cmd_compare(args: argparse.Namespace, out: IO[str] | None = None) -> int:
     return 0
 
 
-def _jsonable(value: object) -> object:
-    """JSON data from nested mappings, sequences and numpy values (shared by the CLIs)."""
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.floating | np.integer | np.bool_):
-        return value.item()
-    return value
-
-
 def _cmd_generate(args: argparse.Namespace, out: IO[str] | None = None) -> int:
     traj, rep = roussel.generate(
         args.method,
@@ -70,13 +55,12 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str] | None = None) -> int:
         order=args.m,
         harmonics=args.K,
         maxiter=args.maxiter,
-        replay=args.replay,
+        verdict=pipelines.roussel_verdict if args.replay else None,
         log=out,
     )
     path = traj.save(args.output)
     if args.report:
-        with open(args.report, "w") as fh:
-            json.dump(_jsonable(rep), fh, indent=1)
+        jsonio.write_json(args.report, rep)
     print(
         f"J = {rep['J']:.6g} N^2 m^2 s, H0 = {rep['H0']:.4g} J, {rep['n_params']} parameters,"
         f" CPU {rep['cpu_time']:.2f} s; wrote {path}",

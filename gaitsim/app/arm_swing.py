@@ -15,41 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from gaitsim import sweep as executor
+from gaitsim.app import plans
+from gaitsim.app import sweep as executor
 
-__all__ = ["chains", "optimal_amplitude", "run_curve", "sweep"]
-
-
-def chains(
-    params_sets: Sequence[str],
-    Ls: Sequence[float],
-    Ts: Sequence[float],
-    amplitudes_deg: Sequence[float],
-    *,
-    branch: str = "knee-forward",
-    mu: float | None = None,
-    approach: bool = False,
-    starts: int = 16,
-) -> list[list[dict[str, Any]]]:
-    """Returns one chain of point parameters per (set, L, T) curve, amplitudes in order."""
-    return [
-        [
-            {
-                "params_set": s,
-                "L": float(L),
-                "T": float(T),
-                "arm_amplitude_deg": float(a),
-                "branch": branch,
-                "mu": mu,
-                "approach": bool(approach),
-                "starts": int(starts),
-            }
-            for a in amplitudes_deg
-        ]
-        for s in params_sets
-        for L in Ls
-        for T in Ts
-    ]
+__all__ = ["optimal_amplitude", "run_curve", "sweep"]
 
 
 def sweep(
@@ -86,7 +55,7 @@ def sweep(
     Returns:
         One row per point (parameters, status, W, admissibility, margins, timing).
     """
-    plan = chains(
+    plan = plans.ballistic_chains(
         params_sets, Ls, Ts, amplitudes_deg, branch=branch, mu=mu, approach=approach, starts=starts
     )
     name = "serial" if workers == 1 else executor_name

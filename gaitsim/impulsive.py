@@ -37,7 +37,7 @@ from gaitsim import dynamics
 from gaitsim.errors import ModelError
 from gaitsim.models import Biped
 
-__all__ = ["DoubleSupportSolution", "impulse_work", "pulse_work", "solve_double_support"]
+__all__ = ["DoubleSupportSolution", "impulse_work", "solve_double_support"]
 
 _FEAS_TOL = 1e-9
 _POLISH = 3  # local minima polished by Nelder-Mead
@@ -204,6 +204,9 @@ def solve_double_support(
 
     Raises:
         ModelError: bad arguments, or no feasible impulsive control exists.
+
+    Size: the least-work search over the 5-dimensional affine family (LP start, local
+    solves, polish) in one place, so its report counts every start.
     """
     t0 = time.perf_counter()
     for name, v in (("qvel_b", qvel_b), ("qvel_a", qvel_a)):
@@ -362,61 +365,3 @@ def solve_double_support(
             "wall_time": time.perf_counter() - t0,
         },
     )
-
-
-def pulse_work(
-    biped: Biped,
-    solution: DoubleSupportSolution,
-    *,
-    width: float,
-    steps: int = 200,
-) -> tuple[float, np.ndarray]:
-    """Integrates |Gamma . theta-dot| over finite pulses of the optimal impulses, J.
-
-    The impulses I^- then I^+ are applied as constant torques I / width over ``width`` s each,
-    with gravity and all velocity terms, the hind tip held during the first pulse and the landing
-    tip during the second, and the passive impact between them (the rigid impact map). As
-    ``width`` -> 0 the work converges to `DoubleSupportSolution.W` (eq. 10).
-
-    Returns:
-        ``(work, qvel_after)``: the integrated work and the velocity after the second pulse.
-    """
-    from gaitsim.gaits.ballistic import StanceDynamics
-
-    if not (np.isfinite(width) and width > 0):
-        raise ModelError(f"pulse width must be a finite value > 0 s, got {width!r}")
-    dofs = biped.actuated_dofs
-    qpos = solution.qpos.copy()
-    qvel = solution.qvel_b.copy()
-    total = 0.0
-    for impulse, site in (
-        (solution.I_minus, solution.hind_tip),
-        (solution.I_plus, solution.landing_tip),
-    ):
-        torque = impulse / width
-        dyn = StanceDynamics(biped, site, ctrl=torque)
-        # reduced coordinates about the held tip, which stays where it is
-        tip0 = dynamics.state(biped, qpos).site(site).xpos.copy()
-        y = np.r_[qpos[2:], qvel[2:]]
-        h = width / steps
-
-        def power(yy: np.ndarray, torque: np.ndarray = torque) -> float:
-            return float(np.abs(torque * yy[7:][dofs - 2]).sum())
-
-        for _ in range(steps):  # RK4 on the state and Simpson on the work
-            k1 = dyn.rhs(0.0, y)
-            k2 = dyn.rhs(0.0, y + h / 2 * k1)
-            k3 = dyn.rhs(0.0, y + h / 2 * k2)
-            k4 = dyn.rhs(0.0, y + h * k3)
-            y_next = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            y_mid = y + h / 2 * k2
-            total += h / 6 * (power(y) + 4 * power(y_mid) + power(y_next))
-            y = y_next
-        qpos, qvel = dyn.full_state(y[:7], y[7:])
-        qpos[0] += tip0[0]
-        qpos[1] += tip0[2]
-        if site == solution.hind_tip:
-            qvel = dynamics.impact_map(
-                biped, dynamics.state(biped, qpos, qvel), (solution.landing_tip,)
-            ).qvel_after
-    return total, qvel

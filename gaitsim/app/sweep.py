@@ -31,6 +31,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from gaitsim.app import pipelines
 from gaitsim.atomic import atomic_path
 from gaitsim.errors import GaitsimError, ModelError
 
@@ -59,8 +60,8 @@ def _ballistic_point(
 ) -> tuple[dict[str, Any], dict]:
     import numpy as np
 
-    from gaitsim import models
-    from gaitsim.gaits import ballistic, impulsive
+    from gaitsim import impulsive, models
+    from gaitsim.gaits import ballistic
 
     biped = models.load_model("aoustin7", params_set=params["params_set"])
     step = ballistic.solve_ballistic(
@@ -121,38 +122,6 @@ def _cyclic_better(a, b):
     if a.feasible:
         return a if a.cost <= b.cost else b
     return a if a.solver["worst_margin"] >= b.solver["worst_margin"] else b
-
-
-def _replay_verdict(
-    trajectory, steps: int, *, controller: str = "computed-torque", prefix: str = "replay"
-) -> dict[str, Any]:
-    """Physics verdict of ``replay(trajectory, steps=steps)`` as row fields (None when steps 0)."""
-    if steps <= 0:
-        return {
-            f"{prefix}_passed": None,
-            f"{prefix}_steps_completed": None,
-            f"{prefix}_failure": "",
-        }
-    from replay.sim import replay
-
-    try:
-        res = replay(trajectory, steps=steps, controller=controller)
-    except GaitsimError as exc:  # a diverging simulation is a verdict, not a failed point
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        return {
-            f"{prefix}_passed": False,
-            f"{prefix}_steps_completed": 0,
-            f"{prefix}_failure": first[:160],
-        }
-    failure = res.failure
-    if not res.passed and not failure:
-        names = dict.fromkeys(f"{c.source}:{c.name}" for c in res.failed_checks())
-        failure = "failed " + ",".join(names)
-    return {
-        f"{prefix}_passed": bool(res.passed),
-        f"{prefix}_steps_completed": int(res.steps_completed),
-        f"{prefix}_failure": failure[:160],
-    }
 
 
 def solve_cyclic(
@@ -251,9 +220,9 @@ def _cyclic_point(
         "start": start,
         "arm_period_s": None if period is None else float(period),
         "stride_over_To": None if period is None else 2.0 * float(prov.parameters["T"]) / period,
-        **_replay_verdict(traj, int(params.get("replay_steps", 10))),
+        **pipelines.replay_verdict(traj, int(params.get("replay_steps", 10))),
         # the same gait under the reference torques plus PD (replay.feedforward)
-        **_replay_verdict(
+        **pipelines.replay_verdict(
             traj,
             int(params.get("replay_steps", 10)),
             controller="feedforward",

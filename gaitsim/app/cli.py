@@ -1,7 +1,13 @@
 """Command-line interface: ``gaitsim <command>``.
 
-Argument parsing, tables and exit codes only; the physics lives in the library. Exit codes:
-0 success, 1 a check failed, 2 bad input (one line on stderr, no traceback).
+Argument parsing, tables and exit codes only; each command calls one library function (the
+pipelines of `gaitsim.app.pipelines`, a generator, the sweep executor). Exit codes:
+
+* 0: success, every check holds;
+* 1: a check failed (a diverging simulation is a failed check, with its cause);
+* 2: bad input (one line on stderr naming the field, expected versus got; no traceback);
+* 3: internal error (one line naming the exception; the traceback only with ``--debug``);
+* 130: interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -12,10 +18,20 @@ import sys
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import gaitsim
 from gaitsim import models
 from gaitsim.errors import GaitsimError, ModelError, TrajectoryError
 
-__all__ = ["main", "main_entry"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_OK", "main", "main_entry"]
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (``gaitsim CMD: error: ...``), exit 2."""
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _parse_variant(items: Sequence[str]) -> dict[str, Any]:
@@ -104,7 +120,7 @@ def _cmd_models_show(args: argparse.Namespace, out) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace, out) -> int:
-    from gaitsim import cli_commands
+    from gaitsim.app import cli_commands
 
     return cli_commands.run_demo(out)
 
@@ -112,7 +128,7 @@ def _cmd_demo(args: argparse.Namespace, out) -> int:
 def _cmd_bench(args: argparse.Namespace, out) -> int:
     import json
 
-    from gaitsim import bench
+    from gaitsim.app import bench
 
     report = bench.run(quick=args.quick)
     if args.json:
@@ -208,10 +224,16 @@ def _plain(value: Any) -> Any:
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="gaitsim", description="Does this optimised gait survive real physics?"
+    parser = _Parser(
+        prog="gaitsim",
+        description="Does this optimised gait survive real physics? Exit codes: 0 every check"
+        " holds, 1 a check failed, 2 bad input, 3 internal error.",
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser.add_argument("--version", action="version", version=f"gaitsim {gaitsim.__version__}")
+    parser.add_argument(
+        "--debug", action="store_true", help="print the full traceback of an internal error"
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("models", help="list the biped models and their variants")
     p.add_argument("action", nargs="?", choices=["list", "show"], default="list")
     p.add_argument("name", nargs="?", help="model id for 'show'")
@@ -231,8 +253,8 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--quick", action="store_true", help="fewer repeats and a smaller sweep")
     p.set_defaults(func=_cmd_bench)
-    from gaitsim import cli_roussel
-    from gaitsim.cli_commands import add_commands
+    from gaitsim.app import cli_roussel
+    from gaitsim.app.cli_commands import add_commands
 
     add_commands(sub)
     cli_roussel.add_commands(sub)
@@ -269,15 +291,36 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None, *, out=None) -> int:
-    """Runs the CLI and returns its exit code (0 ok, 1 a check failed, 2 bad input)."""
+    """Runs the CLI and returns its exit code (0 ok, 1 a check failed, 2 bad input, 3 internal).
+
+    Argument errors exit 2 through argparse (`SystemExit`), as ``--help`` and ``--version``
+    exit 0.
+    """
     out = out or sys.stdout
     parser = _build_parser()
     args = parser.parse_args(argv)
     try:
         return args.func(args, out)
     except GaitsimError as exc:
-        print(f"gaitsim: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"gaitsim: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("gaitsim: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(
+            f"gaitsim: internal error: {type(exc).__name__}: {_one_line(exc)}"
+            " (run with --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text[:500] if text else type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

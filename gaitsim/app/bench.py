@@ -55,7 +55,11 @@ def _raw_batch_steps_per_second(
 
 
 def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
-    """Runs the benchmarks and returns the report (JSON data)."""
+    """Runs the benchmarks and returns the report (JSON data).
+
+    Size: one benchmark after the other in one process, so that every ratio shares the
+    same machine state; each section is a few lines of timing.
+    """
     import replay
     from gaitsim.gaits import aoustin, arm_swing, ballistic
 
@@ -129,7 +133,7 @@ def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
     # sweep speed-up over serial on this machine's cores (a cheap real generator)
     import tempfile
 
-    from gaitsim import sweep
+    from gaitsim.app import sweep
 
     chains = [[{"k": float(k)}] for k in range(4 if quick else 8)]
     speed: dict[str, float] = {}

@@ -7,44 +7,15 @@ lazily inside the command.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from gaitsim.atomic import atomic_path
-from gaitsim.errors import GaitsimError, ModelError, TrajectoryError
+from gaitsim.app import cli_cyclic, pipelines, plans
+from gaitsim.app.cli_common import default_of, executor_arguments, parse_range, sweep_options
+from gaitsim.errors import ModelError, TrajectoryError
 
-__all__ = ["add_commands", "parse_range", "write_json_atomic"]
-
-
-def parse_range(text: str, *, name: str) -> list[float]:
-    """Parses ``"0:60:2"`` (inclusive start:stop:step) or ``"0.45,0.5"`` into floats."""
-    try:
-        if ":" in text:
-            parts = [float(p) for p in text.split(":")]
-            if len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
-                raise ValueError
-            start, stop, step = parts
-            count = int(np.floor((stop - start) / step + 1e-9)) + 1
-            return [round(start + i * step, 12) for i in range(count)]
-        values = [float(p) for p in text.split(",") if p.strip()]
-        if not values:
-            raise ValueError
-        return values
-    except ValueError:
-        raise ModelError(
-            f"{name} must be START:STOP:STEP (STOP >= START, STEP > 0) or a comma list,"
-            f" got {text!r}"
-        ) from None
-
-
-def write_json_atomic(path: Path, data: Any) -> Path:
-    """Writes JSON through a temporary file in the same folder, then renames it into place."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-    return Path(path)
+__all__ = ["add_commands", "run_demo"]
 
 
 # --- generate -----------------------------------------------------------------------------------
@@ -95,21 +66,9 @@ def _cmd_generate(args: argparse.Namespace, out) -> int:
 
 
 # --- sweep --------------------------------------------------------------------------------------
-def _sweep_options(args: argparse.Namespace) -> dict[str, Any]:
-    if args.workers is not None and args.workers < 1:
-        raise ModelError(f"--workers must be >= 1, got {args.workers}")
-    return {
-        "out": args.output,
-        "executor": args.executor,
-        "workers": args.workers,
-        "address": args.address,
-        "resume": args.resume,
-    }
-
-
 def _cmd_sweep(args: argparse.Namespace, out) -> int:
-    from gaitsim import params, sweep
-    from gaitsim.gaits import arm_swing
+    from gaitsim import params
+    from gaitsim.app import arm_swing, sweep
 
     sets = [s.strip() for s in args.params.split(",") if s.strip()]
     for s in sets:
@@ -120,8 +79,8 @@ def _cmd_sweep(args: argparse.Namespace, out) -> int:
     Ls = parse_range(args.L, name="--L")
     Ts = parse_range(args.T, name="--T")
     amps = parse_range(args.arm_amplitude, name="--arm-amplitude")
-    options = _sweep_options(args)
-    plan = arm_swing.chains(
+    options = sweep_options(args)
+    plan = plans.ballistic_chains(
         sets, Ls, Ts, amps, mu=args.mu, approach=args.approach, starts=args.starts
     )
     rows = sweep.run_sweep("ballistic", plan, **options)
@@ -146,12 +105,12 @@ def _cmd_sweep(args: argparse.Namespace, out) -> int:
 
 
 def _cmd_sweep_arm_period(args: argparse.Namespace, out) -> int:
-    from gaitsim import sweep
+    from gaitsim.app import sweep
 
     ks = parse_range(args.k, name="--k")
     if min(ks) < 0:
         raise ModelError(f"--k must be >= 0 N*m/rad, got {min(ks)}")
-    rows = sweep.run_sweep("arm_period", [[{"k": k}] for k in ks], **_sweep_options(args))
+    rows = sweep.run_sweep("arm_period", [[{"k": k}] for k in ks], **sweep_options(args))
     print(f"{'k N*m/rad':>10} {'T_o sim s':>10} {'T_o eq.22 s':>12}", file=out)
     for r in rows:
         if r["status"] == "ok":
@@ -163,41 +122,13 @@ def _cmd_sweep_arm_period(args: argparse.Namespace, out) -> int:
 
 
 # --- validate -----------------------------------------------------------------------------------
-def _check_table(result, out) -> None:
-    print(
-        f"{'source':<10} {'check':<22} {'step':>4} {'ok':<4} {'worst':>12} {'margin':>12}"
-        f" {'tol':>8} {'at s':>7}  detail",
-        file=out,
-    )
-    for c in result.checks:
-        at = f"{c.time:.3f}" if c.time is not None else "-"
-        step = "-" if c.step is None else str(c.step)
-        print(
-            f"{c.source:<10} {c.name:<22} {step:>4} {'yes' if c.passed else 'NO':<4}"
-            f" {c.worst:>12.5g} {c.margin:>12.5g} {c.tolerance:>8.2g} {at:>7}  {c.detail}",
-            file=out,
-        )
-
-
-def _validate(trajectory, args: argparse.Namespace, out, out_dir: Path) -> int:
-    import replay
-
-    result = replay.replay(
-        trajectory,
-        steps=args.steps,
-        reset=args.reset,
-        pulse_width=args.pulse_width,
-        friction=args.friction,
-        clock=args.clock,
-        controller=getattr(args, "controller", "computed-torque"),
-    )
-    _check_table(result, out)
-    report = result.report()
-    report["wall_time"] = None  # kept out so identical inputs give identical files
-    path = write_json_atomic(out_dir / "report.json", report)
+def _print_run(run, steps: int, out, *, slowmo: float = 1.0) -> int:
+    """Prints the check table and the verdict of a `pipelines.ValidationRun`; its exit code."""
+    result, report = run.result, run.report
+    print(pipelines.check_table(result), file=out)
     rms = np.degrees(report["tracking"]["rms_rad"])
     print(
-        f"\n{result.steps_completed}/{args.steps} steps, tracking RMS {rms:.3f} deg, "
+        f"\n{result.steps_completed}/{steps} steps, tracking RMS {rms:.3f} deg, "
         f"{'PASSED' if result.passed else 'FAILED'}",
         file=out,
     )
@@ -208,57 +139,24 @@ def _validate(trajectory, args: argparse.Namespace, out, out_dir: Path) -> int:
             + (f"; {result.failure}" if result.failure else ""),
             file=out,
         )
-    print(f"wrote {path}", file=out)
-    _write_artefacts(result, trajectory, args, out, out_dir)
-    return 0 if result.passed else 1
-
-
-def _artefact_paths(args: argparse.Namespace, out_dir: Path) -> tuple[Path | None, Path | None]:
-    """Returns the recording and video paths of a run (None when opted out)."""
-    rrd = None if args.no_rrd else Path(args.rrd) if args.rrd else out_dir / "run.rrd"
-    video = None if args.no_video else Path(args.video) if args.video else out_dir / "run.mp4"
-    return rrd, video
-
-
-def _write_artefacts(result, trajectory, args: argparse.Namespace, out, out_dir: Path) -> None:
-    """Writes the Rerun recording and the video of a replay (each atomically)."""
-    import time
-
-    from mujoco import FatalError
-
-    from replay import rerun_log, video
-
-    rrd, mp4 = _artefact_paths(args, out_dir)
-    if rrd is not None:
-        t0 = time.perf_counter()
-        rerun_log.write_rrd(result, rrd, reference=trajectory)
+    print(f"wrote {run.report_path}", file=out)
+    if run.rrd is not None:
         print(
-            f"wrote {rrd} in {time.perf_counter() - t0:.2f} s (open it with: rerun {rrd})",
+            f"wrote {run.rrd} in {run.seconds['rrd']:.2f} s (open it with: rerun {run.rrd})",
             file=out,
         )
-    if mp4 is not None and result.t.size == 0:
-        print(f"no video: the replay recorded no sample ({result.failure})", file=out)
-    elif mp4 is not None:
-        t0 = time.perf_counter()
-        try:
-            video.render_video(result, mp4, slowmo=args.slowmo)
-        except (FatalError, ImportError, OSError, RuntimeError) as exc:  # no OpenGL, no ffmpeg
-            where = f"; {rrd} is written" if rrd is not None else ""
-            raise GaitsimError(
-                f"video {mp4} not written: {exc}".replace("\n", " ")
-                + f"{where}; try MUJOCO_GL=egl or --no-video"
-            ) from exc
-        frames = len(video.frame_samples(result, slowmo=args.slowmo))
+    if run.video is not None:
         print(
-            f"wrote {mp4}: {frames} frames at 30 fps"
-            + (f", slowmo {args.slowmo:g}" if args.slowmo != 1 else "")
-            + f", rendered in {time.perf_counter() - t0:.1f} s",
+            f"wrote {run.video}: {run.frames} frames at 30 fps"
+            + (f", slowmo {slowmo:g}" if slowmo != 1 else "")
+            + f", rendered in {run.seconds['video']:.1f} s",
             file=out,
         )
+    return run.exit_code
 
 
-def _cmd_validate(args: argparse.Namespace, out) -> int:
-    from gaitsim.trajectory import GaitTrajectory
+def _replay_options(args: argparse.Namespace):
+    import replay
 
     if args.steps < 1:
         raise TrajectoryError(f"--steps must be >= 1, got {args.steps}")
@@ -270,51 +168,39 @@ def _cmd_validate(args: argparse.Namespace, out) -> int:
         raise TrajectoryError(
             f"--slowmo must be a finite value > 0 (2 = half speed), got {args.slowmo}"
         )
+    return replay.ReplayOptions(
+        steps=args.steps,
+        reset=args.reset,
+        pulse_width=args.pulse_width,
+        friction=args.friction,
+        clock=args.clock,
+        controller=args.controller,
+    )
+
+
+def _cmd_validate(args: argparse.Namespace, out) -> int:
+    from gaitsim.trajectory import GaitTrajectory
+
+    options = _replay_options(args)
     trajectory = GaitTrajectory.load(args.gait)
-    return _validate(trajectory, args, out, Path(args.out))
+    run = pipelines.validate(
+        trajectory,
+        args.out,
+        options=options,
+        rrd=None if args.no_rrd else (Path(args.rrd).absolute() if args.rrd else "run.rrd"),
+        video=None if args.no_video else (Path(args.video).absolute() if args.video else "run.mp4"),
+        slowmo=args.slowmo,
+        log=out,
+    )
+    return _print_run(run, args.steps, out, slowmo=args.slowmo)
 
 
 def run_demo(out) -> int:
-    """``gaitsim demo``: the optimal ballistic gait of aoustin7 at the model's friction, replayed.
-
-    Writes ``runs/demo/{gait.npz, report.json, run.rrd, run.mp4}``.
-    """
-    from gaitsim import dynamics, models
-    from gaitsim.gaits import aoustin
-
-    mu = dynamics.floor_friction(models.load_model("aoustin7"))
-    print(
-        f"gaitsim demo: the ballistic gait of aoustin7 (winter set) at L = 0.45 m, T = 0.5 s, "
-        f"a = 36.8 deg, impulsive reactions within the floor's mu = {mu:g}",
-        file=out,
-    )
-    gait = aoustin.generate_ballistic(
-        L=0.45, T=0.5, arm_amplitude=float(np.radians(36.8)), mu=mu, starts=16
-    )
-    out_dir = Path("runs/demo")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    gait.trajectory.save(out_dir / "gait.npz")
-    print(
-        f"generated in {gait.report['wall_time']:.1f} s: W = {gait.double_support.W:.3f} J,"
-        f" BVP residual {gait.single_support.residual:.1e} rad; replaying 10 steps in MuJoCo",
-        file=out,
-    )
-    args = argparse.Namespace(
-        steps=10,
-        reset="ideal",
-        pulse_width=0.002,
-        friction=None,
-        clock="auto",
-        rrd=None,
-        video=None,
-        no_rrd=False,
-        no_video=False,
-        slowmo=1.0,
-    )
-    code = _validate(gait.trajectory, args, out, out_dir)
-    rrd, mp4 = _artefact_paths(args, out_dir)
-    print(f"\ninspect the run:  rerun {rrd}    (or .venv/bin/rerun {rrd})", file=out)
-    print(f"watch it:         {mp4}", file=out)
+    """``gaitsim demo``: `pipelines.demo` into ``runs/demo``, printed."""
+    run = pipelines.demo("runs/demo", log=out)
+    code = _print_run(run, pipelines.DEMO["steps"], out)
+    print(f"\ninspect the run:  rerun {run.rrd}    (or .venv/bin/rerun {run.rrd})", file=out)
+    print(f"watch it:         {run.video}", file=out)
     return code
 
 
@@ -364,22 +250,59 @@ def _cmd_robustness(args: argparse.Namespace, out) -> int:
     return 0
 
 
-def _executor_arguments(p: argparse.ArgumentParser, *, default_output: str) -> None:
-    p.add_argument("--executor", default="local", choices=["serial", "local", "dask"])
-    p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
+def replay_arguments(p: argparse.ArgumentParser) -> None:
+    """Adds the `replay.ReplayOptions` options, their defaults taken from that dataclass."""
+    from replay import ReplayOptions
+    from replay.sim import CONTROLLERS
+
+    def d(name: str):
+        return default_of(ReplayOptions, name)
+
     p.add_argument(
-        "--address",
-        default="inprocess",
-        help="dask: scheduler address, 'inprocess', or slurm:CONFIG.json",
+        "--steps",
+        type=int,
+        default=d("steps"),
+        help="chained steps to replay (default: %(default)s)",
     )
-    p.add_argument("--resume", action="store_true", help="reuse the points a previous run stored")
-    p.add_argument("-o", "--output", default=default_output)
+    p.add_argument(
+        "--reset",
+        default=d("reset"),
+        choices=["ideal", "pulse"],
+        help="impulsive reset: ideal (Dirac, written into qvel) or pulse (torque pulses through"
+        " MuJoCo's contacts) (default: %(default)s)",
+    )
+    p.add_argument(
+        "--pulse-width",
+        type=float,
+        default=d("pulse_width"),
+        metavar="S",
+        help="width of each torque pulse of --reset pulse, s (default: %(default)s)",
+    )
+    p.add_argument(
+        "--friction",
+        type=float,
+        default=d("friction"),
+        metavar="MU",
+        help="floor friction override (default: the model's)",
+    )
+    p.add_argument(
+        "--clock",
+        default=d("clock"),
+        choices=["auto", "time", "phase"],
+        help="what indexes the reference: time, the stance angle (phase), or auto: phase in"
+        " point-foot single support (default: %(default)s)",
+    )
+    p.add_argument(
+        "--controller",
+        default=d("controller"),
+        choices=list(CONTROLLERS),
+        help="computed torque at the simulated state, or the reference torques plus PD"
+        " (default: %(default)s)",
+    )
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
-    """Adds ``generate``, ``sweep`` and ``validate`` to the ``gaitsim`` parser."""
-    from gaitsim import cli_cyclic
-
+    """Adds ``generate``, ``sweep``, ``robustness`` and ``validate`` to the ``gaitsim`` parser."""
     gen = sub.add_parser("generate", help="generate an optimal gait")
     gsub = gen.add_subparsers(dest="generator", required=True)
     p = gsub.add_parser(
@@ -412,11 +335,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mu", type=float, default=None)
     p.add_argument("--approach", action="store_true")
     p.add_argument("--starts", type=int, default=16)
-    _executor_arguments(p, default_output="curves.csv")
+    executor_arguments(p, default_output="curves.csv")
     p.set_defaults(func=_cmd_sweep)
     p = ssub.add_parser("arm-period", help="kaddar9 arm natural period versus shoulder spring k")
     p.add_argument("--k", default="0:10:1", help="START:STOP:STEP or comma list, N*m/rad")
-    _executor_arguments(p, default_output="arm_period.csv")
+    executor_arguments(p, default_output="arm_period.csv")
     p.set_defaults(func=_cmd_sweep_arm_period)
     cli_cyclic.add_sweep(ssub)
 
@@ -446,17 +369,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "validate", help="replay a gait in MuJoCo and check it (exit 0 ok, 1 a check failed)"
     )
     p.add_argument("gait", help="gait file (.npz)")
-    p.add_argument("--steps", type=int, default=10)
-    p.add_argument("--reset", default="ideal", choices=["ideal", "pulse"])
-    p.add_argument("--pulse-width", type=float, default=0.002, help="s")
-    p.add_argument("--friction", type=float, default=None, help="floor friction override (mu)")
-    p.add_argument("--clock", default="auto", choices=["auto", "time", "phase"])
-    p.add_argument(
-        "--controller",
-        default="computed-torque",
-        choices=["computed-torque", "feedforward"],
-        help="computed torque at the simulated state, or the reference torques plus PD",
-    )
+    replay_arguments(p)
     p.add_argument(
         "--out",
         default="runs/validate",

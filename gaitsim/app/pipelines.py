@@ -1,0 +1,251 @@
+"""Pipelines of the application: validate a gait, run the demo, physics verdicts for sweeps.
+
+Each pipeline is one library function that the CLI calls after parsing its arguments; it returns
+a typed result and writes its artefacts (``report.json``, ``run.rrd``, ``run.mp4``) atomically.
+This is the layer that knows the generators and the replay together.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from gaitsim import jsonio
+from gaitsim.errors import GaitsimError
+from gaitsim.trajectory import GaitTrajectory
+
+__all__ = [
+    "ValidationRun",
+    "check_table",
+    "demo",
+    "replay_verdict",
+    "roussel_verdict",
+    "validate",
+]
+
+DEMO = {"L": 0.45, "T": 0.5, "arm_amplitude_deg": 36.8, "starts": 16, "steps": 10}
+
+
+@dataclasses.dataclass(frozen=True)
+class ValidationRun:
+    """What `validate` did.
+
+    Attributes:
+        result: the `replay.ReplayResult`.
+        report: the JSON report written to ``report_path``.
+        report_path: ``OUT/report.json``.
+        rrd: the Rerun recording written, or None.
+        video: the video written, or None.
+        frames: frames of the video (0 without one).
+        seconds: wall time of each part, s (``replay``, ``rrd``, ``video``).
+    """
+
+    result: Any
+    report: dict
+    report_path: Path
+    rrd: Path | None
+    video: Path | None
+    frames: int
+    seconds: dict
+
+    @property
+    def passed(self) -> bool:
+        """Every check holds and the run did not fall."""
+        return bool(self.result.passed)
+
+    @property
+    def exit_code(self) -> int:
+        """0 when every check holds, 1 when one fails (the CLI's convention)."""
+        return 0 if self.passed else 1
+
+
+def _say(log: IO[str] | None, text: str) -> None:
+    if log is not None:
+        print(text, file=log)
+
+
+def validate(
+    trajectory: GaitTrajectory,
+    out_dir: str | os.PathLike[str],
+    *,
+    options: Any = None,
+    rrd: str | os.PathLike[str] | None = "run.rrd",
+    video: str | os.PathLike[str] | None = "run.mp4",
+    slowmo: float = 1.0,
+    log: IO[str] | None = None,
+) -> ValidationRun:
+    """Replays a gait, checks it, and writes the report, the recording and the video.
+
+    Args:
+        trajectory: the reference gait.
+        out_dir: folder of ``report.json`` (created if missing).
+        options: `replay.ReplayOptions` (default: its defaults).
+        rrd: the Rerun recording; a relative path is taken inside ``out_dir``; None: none.
+        video: the video; relative paths as for ``rrd``; None: none.
+        slowmo: the video plays this many times slower than real time.
+        log: stream for progress lines, or None.
+
+    Returns:
+        The `ValidationRun`.
+    """
+    import replay
+
+    out_dir = Path(out_dir)
+    rrd_path = None if rrd is None else out_dir / rrd
+    mp4_path = None if video is None else out_dir / video
+    t0 = time.perf_counter()
+    result = replay.replay(trajectory, options=options or replay.ReplayOptions())
+    seconds = {"replay": time.perf_counter() - t0}
+    report = result.report()
+    report["wall_time"] = None  # kept out so identical inputs give identical files
+    report_path = jsonio.write_json(out_dir / "report.json", report)
+    frames = 0
+    if rrd_path is not None:
+        from replay import rerun_log
+
+        t0 = time.perf_counter()
+        rerun_log.write_rrd(result, rrd_path, reference=trajectory)
+        seconds["rrd"] = time.perf_counter() - t0
+    if mp4_path is not None and result.t.size == 0:
+        _say(log, f"no video: the replay recorded no sample ({result.failure})")
+        mp4_path = None
+    elif mp4_path is not None:
+        frames, seconds["video"] = _render(result, mp4_path, slowmo, rrd_path)
+    return ValidationRun(result, report, report_path, rrd_path, mp4_path, frames, seconds)
+
+
+def _render(result: Any, path: Path, slowmo: float, rrd: Path | None) -> tuple[int, float]:
+    from mujoco import FatalError
+
+    from replay import video
+
+    t0 = time.perf_counter()
+    try:
+        video.render_video(result, path, slowmo=slowmo)
+    except (FatalError, ImportError, OSError, RuntimeError) as exc:  # no OpenGL, no ffmpeg
+        where = f"; {rrd} is written" if rrd is not None else ""
+        raise GaitsimError(
+            f"video {path} not written: {exc}".replace("\n", " ")
+            + f"{where}; try MUJOCO_GL=egl or --no-video"
+        ) from exc
+    return len(video.frame_samples(result, slowmo=slowmo)), time.perf_counter() - t0
+
+
+def check_table(result: Any) -> str:
+    """The check table of a replay as fixed-width text, one row per check."""
+    lines = [
+        f"{'source':<10} {'check':<22} {'step':>4} {'ok':<4} {'worst':>12} {'margin':>12}"
+        f" {'tol':>8} {'at s':>7}  detail"
+    ]
+    for c in result.checks:
+        at = f"{c.time:.3f}" if c.time is not None else "-"
+        step = "-" if c.step is None else str(c.step)
+        lines.append(
+            f"{c.source:<10} {c.name:<22} {step:>4} {'yes' if c.passed else 'NO':<4}"
+            f" {c.worst:>12.5g} {c.margin:>12.5g} {c.tolerance:>8.2g} {at:>7}  {c.detail}"
+        )
+    return "\n".join(lines)
+
+
+def demo(
+    out_dir: str | os.PathLike[str] = "runs/demo", *, log: IO[str] | None = None
+) -> ValidationRun:
+    """``gaitsim demo``: the optimal ballistic gait of aoustin7 at the floor's friction, replayed.
+
+    Generates the gait of Aoustin & Formal'skii (winter set, L = 0.45 m, T = 0.5 s, arm
+    amplitude 36.8 deg, impulsive reactions inside the floor's friction cone), writes
+    ``OUT/gait.npz`` and validates it for 10 steps into ``OUT`` (report, recording, video).
+    """
+    import replay
+    from gaitsim import dynamics, models
+    from gaitsim.gaits import aoustin
+
+    out_dir = Path(out_dir)
+    mu = dynamics.floor_friction(models.load_model("aoustin7"))
+    _say(
+        log,
+        f"gaitsim demo: the ballistic gait of aoustin7 (winter set) at L = {DEMO['L']} m,"
+        f" T = {DEMO['T']} s, a = {DEMO['arm_amplitude_deg']} deg, impulsive reactions within"
+        f" the floor's mu = {mu:g}",
+    )
+    gait = aoustin.generate_ballistic(
+        L=DEMO["L"],
+        T=DEMO["T"],
+        arm_amplitude=float(np.radians(DEMO["arm_amplitude_deg"])),
+        mu=mu,
+        starts=DEMO["starts"],
+    )
+    gait.trajectory.save(out_dir / "gait.npz")
+    _say(
+        log,
+        f"generated in {gait.report['wall_time']:.1f} s: W = {gait.double_support.W:.3f} J,"
+        f" BVP residual {gait.single_support.residual:.1e} rad; replaying {DEMO['steps']}"
+        " steps in MuJoCo",
+    )
+    return validate(gait.trajectory, out_dir, options=replay.ReplayOptions(steps=DEMO["steps"]))
+
+
+def replay_verdict(
+    trajectory: GaitTrajectory,
+    steps: int,
+    *,
+    controller: str = "computed-torque",
+    prefix: str = "replay",
+) -> dict[str, Any]:
+    """Physics verdict of ``replay(trajectory, steps=steps)`` as sweep-row fields.
+
+    Returns ``{PREFIX_passed, PREFIX_steps_completed, PREFIX_failure}`` (None, None, "" when
+    ``steps`` is 0).
+    """
+    if steps <= 0:
+        return {
+            f"{prefix}_passed": None,
+            f"{prefix}_steps_completed": None,
+            f"{prefix}_failure": "",
+        }
+    from replay.sim import replay
+
+    try:
+        res = replay(trajectory, steps=steps, controller=controller)
+    except GaitsimError as exc:  # a trajectory the replay refuses is a verdict, not a crash
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return {
+            f"{prefix}_passed": False,
+            f"{prefix}_steps_completed": 0,
+            f"{prefix}_failure": first[:160],
+        }
+    failure = res.failure
+    if not res.passed and not failure:
+        names = dict.fromkeys(f"{c.source}:{c.name}" for c in res.failed_checks())
+        failure = "failed " + ",".join(names)
+    return {
+        f"{prefix}_passed": bool(res.passed),
+        f"{prefix}_steps_completed": int(res.steps_completed),
+        f"{prefix}_failure": failure[:160],
+    }
+
+
+def roussel_verdict(trajectory: GaitTrajectory) -> dict[str, Any]:
+    """Replays one roussel4 step in MuJoCo (computed torque, ``steps=1``, ``clock="time"``).
+
+    Returns:
+        ``{"passed", "failed" (check names), "failure", "tracking_max_rad", "J_replay"}``, with
+        ``J_replay`` the paper's cost of the torques the simulation applied, N^2 m^2 s.
+    """
+    from gaitsim.gaits import roussel
+    from replay.sim import replay
+
+    res = replay(trajectory, steps=1, clock="time")
+    rep = res.report()
+    return {
+        "passed": bool(res.passed),
+        "failed": rep["failed"],
+        "failure": res.failure,
+        "tracking_max_rad": rep["tracking"]["max_rad"],
+        "J_replay": roussel.paper_cost(res.t, res.ctrl) if res.t.size > 1 else float("nan"),
+    }

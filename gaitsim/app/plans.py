@@ -1,0 +1,70 @@
+"""Sweep plans: the chains of points a sweep runs, each point warm-started from the one before.
+
+A plan is a list of chains; a chain is a list of point parameter dicts in continuation order
+(`gaitsim.app.sweep.run_sweep` runs the chains in parallel and the points of a chain in order).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+__all__ = ["ballistic_chains", "cyclic_chains"]
+
+
+def ballistic_chains(
+    params_sets: Sequence[str],
+    Ls: Sequence[float],
+    Ts: Sequence[float],
+    amplitudes_deg: Sequence[float],
+    *,
+    branch: str = "knee-forward",
+    mu: float | None = None,
+    approach: bool = False,
+    starts: int = 16,
+) -> list[list[dict[str, Any]]]:
+    """Returns one chain of point parameters per (set, L, T) curve, amplitudes in order."""
+    return [
+        [
+            {
+                "params_set": s,
+                "L": float(L),
+                "T": float(T),
+                "arm_amplitude_deg": float(a),
+                "branch": branch,
+                "mu": mu,
+                "approach": bool(approach),
+                "starts": int(starts),
+            }
+            for a in amplitudes_deg
+        ]
+        for s in params_sets
+        for L in Ls
+        for T in Ts
+    ]
+
+
+def cyclic_chains(
+    arms: list[str],
+    ks: list[float],
+    speeds: list[float],
+    *,
+    k_scan: bool = False,
+    **extra: Any,
+) -> list[list[dict[str, Any]]]:
+    """The chains of a cyclic sweep, each point warm-started from the one before.
+
+    One chain per (arms, k) along increasing speed (bound only at k = 0), or with ``k_scan`` one
+    per arms along increasing k at the single speed. ``extra`` goes into every point.
+    """
+    plan = []
+    if k_scan:
+        for a in arms:
+            plan.append([{"arms": a, "k": k, "speed": speeds[0], **extra} for k in sorted(ks)])
+        return plan
+    for a in arms:
+        for k in ks:
+            if a == "bound" and k:
+                continue
+            plan.append([{"arms": a, "k": k, "speed": v, **extra} for v in sorted(speeds)])
+    return plan
