@@ -6,7 +6,7 @@ and the measured physics) and returns a `CheckResult`: name, source (``"referenc
 check's unit), tolerance, time of worst, and a detail string. Near-zero violations are reported
 as they are; the tolerance says how much is forgiven and why.
 
-Conditions (shared DESIGN.md table): unilateral (Aoustin III, Kaddar 13), friction cone (Kaddar
+Conditions (paper, equation): unilateral (Aoustin III, Kaddar 13), friction cone (Kaddar
 13, continuous and impulsive), ZMP (Kaddar 14), take-off (Aoustin III-B, Kaddar 15), clearance
 (Aoustin III-A, Kaddar 16), limits (Kaddar 17-18), no slip and tracking (physics only).
 """

@@ -5,7 +5,8 @@ reason in stance/swing labels and absolute link angles. Both maps are linear:
 ``paper = P @ qpos + c`` and ``paper_dot = P @ qvel``, with ``P`` built from the kinematic tree of
 the compiled `mujoco.MjModel`, so the map can never disagree with the model.
 
-Conventions (shared/MODELS.md: signs are ours):
+Conventions (signs are ours, the papers' figures are not in their texts; each model card,
+mjcf/<model>/README.md, "Frames, units and coordinates"):
   * ``x``, ``y``: world position of the hip (the trunk origin), m; ``y`` is the height.
   * absolute angle of a link: its rotation from its orientation in the standing pose
     (``qpos = 0``) about the world +y axis, rad, positive turning +z toward +x: a positive trunk

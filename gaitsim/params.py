@@ -1,6 +1,7 @@
 """Physical parameters of the three bipeds, each tagged with its source.
 
-Every number here is a row of shared/MODELS.md: ``P`` printed in the paper, ``D`` derived
+Every number here is a row of its model card's table "Parameters" (``mjcf/<model>/README.md``,
+checked by ``tests/test_self_contained.py``): ``P`` printed in the paper, ``D`` derived
 arithmetic, ``C`` a modelling choice. The MJCF files in ``mjcf/`` carry the default values; the
 variant builders of `gaitsim.models` apply the other rows with `mujoco.MjSpec`. Lengths in m,
 masses in kg, inertias about the centre of mass in kg*m^2, stiffness in N*m/rad.
@@ -23,7 +24,7 @@ __all__ = [
     "pendulum_period",
 ]
 
-GRAVITY = 9.81  # m/s^2, MODELS.md (no paper states it)
+GRAVITY = 9.81  # m/s^2, a choice (no paper states it); the model cards' row `g`
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,7 +59,7 @@ AOUSTIN7_COMMON: dict[str, Param] = {
     ]
 }
 
-# m3, m6 = m7, B2 = B4, B3, B6 = B7 of each parameter set (MODELS.md table).
+# m3, m6 = m7, B2 = B4, B3, B6 = B7 of each parameter set (mjcf/aoustin7/README.md, "Parameters").
 AOUSTIN7_SETS: dict[str, dict[str, Param]] = {
     "winter": {
         p.symbol: p
@@ -91,7 +92,7 @@ AOUSTIN7_SETS: dict[str, dict[str, Param]] = {
         ]
     },
 }
-AOUSTIN7_DEFAULT_SET = "winter"  # MODELS.md: until the arm-amplitude reproduction decides
+AOUSTIN7_DEFAULT_SET = "winter"  # kept by the arm-amplitude comparison, mjcf/aoustin7/README.md
 
 # --- kaddar9: Kaddar, Aoustin & Chevallereau (2015), Table 1 ------------------------------------
 KADDAR9: dict[str, Param] = {

@@ -1,4 +1,4 @@
-"""Contact-consistent computed torque (shared DESIGN.md, "Replay").
+"""Contact-consistent computed torque (README.md, "What a user does").
 
 Desired accelerations on the actuated joints are
 ``qacc_ref + K_d (qvel_ref - qvel) + K_p (qpos_ref - qpos)``; the full desired acceleration

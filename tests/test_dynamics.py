@@ -10,7 +10,7 @@ from gaitsim.errors import ModelError
 
 G = 9.81
 
-# aoustin7 `winter` set, written out from shared/MODELS.md (not read from the code)
+# aoustin7 `winter` set, written out from mjcf/aoustin7/README.md (not read from the code)
 A7 = dict(
     m1=4.6,
     m2=8.6,

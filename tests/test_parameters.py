@@ -1,5 +1,6 @@
-"""Compiled models against shared/MODELS.md: the numbers are written out here on purpose, so a
-change to any printed parameter in the XML or in gaitsim.params fails this file."""
+"""Compiled models against the model cards (mjcf/<model>/README.md, "Parameters"): the numbers
+are written out here on purpose, so a change to any printed parameter in the XML or in
+gaitsim.params fails this file."""
 
 import mujoco
 import numpy as np
@@ -9,7 +10,7 @@ from gaitsim import models
 
 G = 9.81
 
-# MODELS.md, aoustin7 parameter sets: m3, m6 = m7, B2 = B4, B3, B6 = B7, total
+# mjcf/aoustin7/README.md, parameter sets: m3, m6 = m7, B2 = B4, B3, B6 = B7, total
 AOUSTIN7_SETS = {
     "winter": (41.1, 3.75, 0.151, 2.64, 0.1725, 75.0),
     "printed": (16.5, 3.75, 0.7414, 11.3, 0.7414, 50.4),
@@ -100,7 +101,7 @@ def test_kaddar9_parameters():
         assert np.allclose(m.body_pos[_body(m, foot)][[0, 2]], [0, -0.392])
         assert np.allclose(m.body_pos[_body(m, arm)][[0, 2]], [0, 0.29])
         assert np.allclose(m.site(f"{side}_hand").pos[[0, 2]], [0, -0.586])
-        # heel and toe points relative to the ankle (MODELS.md)
+        # heel and toe points relative to the ankle (mjcf/kaddar9/README.md, "MJCF values")
         assert np.allclose(m.site(f"{side}_heel").pos[[0, 2]], [-0.072, -0.06425])
         assert np.allclose(m.site(f"{side}_toe").pos[[0, 2]], [0.135, -0.06425])
         for point in ("heel", "toe"):

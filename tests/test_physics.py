@@ -29,7 +29,7 @@ G = 9.81
     ],
 )
 def test_arm_small_oscillation_period_from_simulation(name, variant, expected):
-    """MODELS.md sanity values; the simulation must land within 0.5 %."""
+    """The model cards' sanity values (T_o); the simulation must land within 0.5 %."""
     measured = pendulum.measure_arm_period(models.load_model(name, **variant))
     assert measured == pytest.approx(expected, rel=5e-3)
 

@@ -7,7 +7,7 @@ One step with stance foot 1 = ``left`` and foot 2 = ``right``:
 * single support ``[T_ds, T]`` on the flat foot 1, heel still at the same point;
 * impactless heel landing of foot 2 at ``T``, ``d`` ahead of where foot 1's heel is.
 
-The motion is written in *chain coordinates*, absolute link angles (rad, MODELS.md signs: a
+The motion is written in *chain coordinates*, absolute link angles (rad, gaitsim's signs: a
 positive angle swings a leg link's distal end backward and turns a foot toe-down)::
 
     phi1, phi2   feet 1 and 2
@@ -61,7 +61,7 @@ class KinematicError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Geometry:
-    """Lengths of the kaddar9 chain (MODELS.md, Table 1), m."""
+    """Lengths of the kaddar9 chain (Kaddar et al. 2015, Table 1), m."""
 
     shin: float
     thigh: float
@@ -73,7 +73,7 @@ class Geometry:
     @classmethod
     @functools.cache
     def kaddar9(cls) -> Geometry:
-        """The lengths of MODELS.md's kaddar9 table."""
+        """The lengths of Table 1 (mjcf/kaddar9/README.md, "Parameters")."""
         p = params.KADDAR9
         h_p = p["h_p"].value
         shin, thigh = p["l_tibia"].value, p["l_femur"].value

@@ -1,5 +1,5 @@
 <!-- aoustin7: planar 7-link point-foot biped of Aoustin & Formal'skii (2008), sec. II-C.
-     Every number traces to a row of shared MODELS.md (see README.md, the model card).
+     Every number is listed with its source in README.md (the model card), table "Parameters".
      This file carries the `winter` parameter set; gaitsim.models builds `printed` and
      `decimal` from it with mujoco.MjSpec. Frames: x forward, z up, hinges about +y. -->
 <mujoco model="aoustin7">

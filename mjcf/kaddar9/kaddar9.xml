@@ -1,5 +1,5 @@
 <!-- kaddar9: planar 9-link biped with feet (HYDROID), Kaddar, Aoustin & Chevallereau (2015),
-     Table 1. Every number traces to a row of shared MODELS.md (see README.md, the model card).
+     Table 1. Every number is listed with its source in README.md (the model card), "Parameters".
      This file is the `active` variant without shoulder spring; gaitsim.models builds `bound`,
      `passive` and a shoulder spring k from it with mujoco.MjSpec.
      Frames: x forward, z up, hinges about +y; the trunk origin is the hip. -->
@@ -89,7 +89,7 @@
           </body>
         </body>
       </body>
-      <!-- shoulder 0.29 m above the hip on the trunk axis (MODELS.md choice) -->
+      <!-- shoulder 0.29 m above the hip on the trunk axis (a choice [C]; Table 1 is silent) -->
       <body name="left_arm" pos="0 0.2 0.29">
         <joint name="left_shoulder" class="arm"/>
         <inertial pos="0 0 -0.2418" mass="2.15" diaginertia="0.0578 0.0578 0.00578"/>

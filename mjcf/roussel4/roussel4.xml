@@ -1,7 +1,7 @@
 <!-- roussel4: planar 4-DOF biped of Roussel, Canudas-de-Wit & Goswami (1998). The paper gives no
      physical parameters: this model takes Winter's anthropometry for a 75 kg, 1.75 m person
-     (shared MODELS.md, choices [C]). The trunk is a point mass at the hip held upright (no rooty),
-     feet are massless points; with the stance tip held (pinned ankle) the model has 4 DOF.
+     (choices [C], README.md "Parameters"). The trunk is a point mass at the hip held upright
+     (no rooty), feet are massless points; with the stance tip held (pinned ankle) the model has 4 DOF.
      Frames: x forward, z up, hinges about +y. -->
 <mujoco model="roussel4">
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>

@@ -18,7 +18,7 @@
 
   <worldbody>
     <light name="sun" pos="0 0 3" dir="0 0 -1" directional="true"/>
-    <!-- floor mu = 1.0 (MODELS.md: paper assumes no slip) -->
+    <!-- floor mu = 1.0 (a choice [C]: the paper states no friction; the stance tip must hold) -->
     <geom name="floor" size="0 0 0.05" type="plane" material="groundplane" contype="2" conaffinity="1"
           condim="3" friction="1.0 0.005 0.0001"/>
     <camera name="track" mode="trackcom" pos="0 -3.5 1.0" xyaxes="1 0 0 0 0.1 1"/>
