@@ -1,5 +1,6 @@
 """gaitsim: MuJoCo simulation and validation of optimised biped walking gaits."""
 
+from gaitsim._version import __version__ as __version__
 from gaitsim.coordinates import PaperCoordinates
 from gaitsim.errors import GaitsimError, ModelError, PhysicsDivergenceError, TrajectoryError
 from gaitsim.models import Biped, load_model, model_names
@@ -20,5 +21,3 @@ __all__ = [
     "load_model",
     "model_names",
 ]
-
-__version__ = "0.1.0"

@@ -44,15 +44,8 @@ import mujoco
 import numpy as np
 
 from gaitsim.errors import TrajectoryError
-from gaitsim.trajectory import (
-    Cyclic,
-    Event,
-    GaitTrajectory,
-    Phase,
-    Provenance,
-    _describe_exception,
-    _load_biped,
-)
+from gaitsim.trajectory import Cyclic, Event, GaitTrajectory, Phase, Provenance
+from gaitsim.trajectory_checks import describe_exception, load_biped
 
 __all__ = ["STANCES", "UNITS", "from_columns", "import_csv", "import_file", "import_mat"]
 
@@ -164,7 +157,7 @@ def _build(
     file_format: str,
 ) -> GaitTrajectory:
     """Maps named (N,) float arrays onto the model's coordinates and builds the trajectory."""
-    biped = _load_biped(model, variant or {})
+    biped = load_biped(model, variant or {})
     if units is None:
         raise TrajectoryError(
             "units are not declared: pass units='rad' or 'deg' (CLI: --units), or declare them in"
@@ -651,7 +644,7 @@ def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     except IsADirectoryError:
         raise TrajectoryError("is a directory, expected a .mat file") from None
     except Exception as exc:  # scipy raises MatReadError, ValueError, ... on foreign files
-        raise TrajectoryError(f"is not a MATLAB .mat file ({_describe_exception(exc)})") from None
+        raise TrajectoryError(f"is not a MATLAB .mat file ({describe_exception(exc)})") from None
     if major == _MAT_V73:
         raise TrajectoryError(
             "is a MATLAB v7.3 (HDF5) file, which scipy.io.loadmat cannot read; save it as"
@@ -665,7 +658,7 @@ def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
         )
     except Exception as exc:  # truncated or corrupt: ValueError, OSError, zlib.error, ...
         raise TrajectoryError(
-            f"is not a readable MATLAB .mat file ({_describe_exception(exc)})"
+            f"is not a readable MATLAB .mat file ({describe_exception(exc)})"
         ) from None
     arrays: dict[str, np.ndarray] = {}
     declared: dict[str, str] = {}

@@ -12,7 +12,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from gaitsim import dynamics
+from gaitsim import dynamics, jsonio
 from gaitsim.errors import GaitsimError
 from gaitsim.gaits import impulsive
 from gaitsim.models import Biped
@@ -71,16 +71,8 @@ class ResetRecord:
     landing: str = ""
 
     def to_json(self) -> dict:
-        """Returns the record as JSON data."""
-        out = {}
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, np.ndarray):
-                v = v.tolist()
-            elif isinstance(v, dict):
-                v = {k: np.asarray(x).tolist() for k, x in v.items()}
-            out[f.name] = v
-        return out
+        """Returns the record as JSON data (`gaitsim.jsonio`: arrays as lists, NaN as None)."""
+        return jsonio.to_jsonable({f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
 
 
 def target_velocity(

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from gaitsim import jsonio
 from gaitsim.atomic import atomic_path
 from gaitsim.errors import TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
@@ -168,17 +169,17 @@ def robustness(
 
 
 def write_report(report: dict[str, Any], path: str | os.PathLike[str]) -> tuple[Path, Path]:
-    """Writes the report as JSON and a survival plot (PNG) beside it, both atomically."""
-    import json
+    """Writes the report as JSON and a survival plot (PNG) beside it, both atomically.
 
+    The JSON follows `gaitsim.jsonio` (indent 2, sorted keys; NaN and inf written as null).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     path = Path(path)
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    jsonio.write_json(path, report)
     png = path.with_suffix(".png")
     fig, ax1 = plt.subplots(figsize=(6, 4))
     x = [c["push_impulse"] for c in report["curve"]]
