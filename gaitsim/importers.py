@@ -48,15 +48,8 @@ import mujoco
 import numpy as np
 
 from gaitsim.errors import TrajectoryError
-from gaitsim.trajectory import (
-    Cyclic,
-    Event,
-    GaitTrajectory,
-    Phase,
-    Provenance,
-    _describe_exception,
-    _load_biped,
-)
+from gaitsim.trajectory import Cyclic, Event, GaitTrajectory, Phase, Provenance
+from gaitsim.trajectory_checks import describe_exception, load_biped
 
 __all__ = ["STANCES", "UNITS", "from_columns", "import_csv", "import_file", "import_mat"]
 
@@ -172,7 +165,7 @@ def _build(
     Size: every column rule of the module docstring in the order it is documented (positions,
     units, stance mapping, rates, torques, forces), each with its one-line error.
     """
-    biped = _load_biped(model, variant or {})
+    biped = load_biped(model, variant or {})
     if units is None:
         raise TrajectoryError(
             "units are not declared: pass units='rad' or 'deg' (CLI: --units), or declare them in"
@@ -659,7 +652,7 @@ def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     except IsADirectoryError:
         raise TrajectoryError("is a directory, expected a .mat file") from None
     except Exception as exc:  # scipy raises MatReadError, ValueError, ... on foreign files
-        raise TrajectoryError(f"is not a MATLAB .mat file ({_describe_exception(exc)})") from None
+        raise TrajectoryError(f"is not a MATLAB .mat file ({describe_exception(exc)})") from None
     if major == _MAT_V73:
         raise TrajectoryError(
             "is a MATLAB v7.3 (HDF5) file, which scipy.io.loadmat cannot read; save it as"
@@ -673,7 +666,7 @@ def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
         )
     except Exception as exc:  # truncated or corrupt: ValueError, OSError, zlib.error, ...
         raise TrajectoryError(
-            f"is not a readable MATLAB .mat file ({_describe_exception(exc)})"
+            f"is not a readable MATLAB .mat file ({describe_exception(exc)})"
         ) from None
     arrays: dict[str, np.ndarray] = {}
     declared: dict[str, str] = {}
