@@ -210,15 +210,17 @@ def read_npz(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def header_object(field: str, value: Any, keys: Sequence[str]) -> Mapping[str, Any]:
-    """Checks a header JSON object has exactly ``keys``."""
+def header_object(
+    field: str, value: Any, keys: Sequence[str], optional: Sequence[str] = ()
+) -> Mapping[str, Any]:
+    """Checks a header JSON object has exactly ``keys``, and perhaps some of ``optional``."""
     where = f"header {field}" if field else "header"
     if not isinstance(value, dict):
         raise TrajectoryError(f"{where} must be a JSON object, got {short(value)}")
     missing = [k for k in keys if k not in value]
     if missing:
         raise TrajectoryError(f"{where} is missing key {missing[0]!r}; expected {list(keys)}")
-    unknown = sorted(k for k in value if k not in keys)
+    unknown = sorted(k for k in value if k not in keys and k not in optional)
     if unknown:
         raise TrajectoryError(f"{where} has unknown key {unknown[0]!r}; expected {list(keys)}")
     return value

@@ -518,6 +518,7 @@ def _from_header(header: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) ->
         "provenance",
         header["provenance"],
         ("generator", "parameters", "costs", "solver", "gaitsim_version"),
+        optional=("mujoco_version",),  # absent in files written before 0.4.0
     )
     traj = GaitTrajectory(
         model=header["model"],
@@ -532,7 +533,7 @@ def _from_header(header: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) ->
         events=tuple(events),
         contact_forces={s: _stored(arrays, FORCE_PREFIX + s) for s in sites} or None,
         cyclic=cyclic,
-        provenance=Provenance(**prov),
+        provenance=Provenance(**{"mujoco_version": "", **prov}),
     )
     if actuator_names != traj.actuator_names:
         raise TrajectoryError(

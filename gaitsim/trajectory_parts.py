@@ -181,6 +181,13 @@ def _gaitsim_version() -> str:
     return __version__
 
 
+def _mujoco_version() -> str:
+    """Returns the running MuJoCo version."""
+    import mujoco
+
+    return mujoco.__version__
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Provenance:
     """Where a trajectory comes from.
@@ -191,6 +198,7 @@ class Provenance:
         costs: cost values by name, e.g. ``{"W": ..., "J": ..., "C_Gamma": ...}``.
         solver: solver status and report (JSON data, stored read-only).
         gaitsim_version: the gaitsim version that created the trajectory.
+        mujoco_version: the MuJoCo version it was made with ("" in files older than 0.4.0).
     """
 
     generator: str
@@ -198,16 +206,18 @@ class Provenance:
     costs: Mapping[str, float] = dataclasses.field(default_factory=dict)
     solver: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     gaitsim_version: str = dataclasses.field(default_factory=_gaitsim_version)
+    mujoco_version: str = dataclasses.field(default_factory=_mujoco_version)
 
     def __post_init__(self) -> None:
         if not isinstance(self.generator, str) or not self.generator:
             raise TrajectoryError(
                 f"provenance.generator must be a non-empty string, got {short(self.generator)}"
             )
-        if not isinstance(self.gaitsim_version, str):
-            raise TrajectoryError(
-                f"provenance.gaitsim_version must be a string, got {short(self.gaitsim_version)}"
-            )
+        for name in ("gaitsim_version", "mujoco_version"):
+            if not isinstance(getattr(self, name), str):
+                raise TrajectoryError(
+                    f"provenance.{name} must be a string, got {short(getattr(self, name))}"
+                )
         for name in ("parameters", "solver"):
             value = getattr(self, name)
             if not isinstance(value, Mapping):
@@ -233,11 +243,12 @@ class Provenance:
             "costs": dict(self.costs),
             "solver": thaw(self.solver),
             "gaitsim_version": self.gaitsim_version,
+            "mujoco_version": self.mujoco_version,
         }
 
 
 def _provenance_from_json(data: Mapping[str, Any]) -> Provenance:
-    return Provenance(**data)
+    return Provenance(**{"mujoco_version": "", **data})
 
 
 def default_provenance() -> Provenance:

@@ -645,6 +645,10 @@ def replay(
         completed += 1
         step_start = data.time
     arr = {k: np.array(v) for k, v in rec.items()}
+    # a run that ended before its first sample still has (0, n) arrays
+    widths = {"qpos": biped.nq, "qvel": biped.nv, "qref": biped.nq, "ctrl": biped.nu}
+    for key, width in widths.items():
+        arr[key] = arr[key].reshape(-1, width)
     result_forces = {side: np.array(v).reshape(-1, 2) for side, v in forces.items()}
     result = ReplayResult(
         t=arr["t"],

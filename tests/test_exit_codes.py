@@ -36,7 +36,11 @@ BAD_INPUT = {
 INTERNAL = {
     "models": (["models"], "gaitsim.models", "model_names"),
     "demo": (["demo"], "gaitsim.app.pipelines", "demo"),
-    "generate ballistic": (["generate", "ballistic"], "gaitsim.gaits.aoustin", "generate_ballistic"),
+    "generate ballistic": (
+        ["generate", "ballistic"],
+        "gaitsim.gaits.aoustin",
+        "generate_ballistic",
+    ),
     "generate cyclic": (["generate", "cyclic"], "gaitsim.gaits.cyclic", "problem_for"),
     "compare-methods": (["compare-methods", "--quick"], "gaitsim.gaits.roussel", "compare_methods"),
     "sweep ballistic": (["sweep", "ballistic"], "gaitsim.app.sweep", "run_sweep"),
@@ -116,7 +120,9 @@ def test_an_internal_error_exits_3_with_one_line(command, monkeypatch, capsys, t
 def test_validate_exit_0_and_1(ballistic_gait, tmp_path):
     gait = str(ballistic_gait.trajectory.save(tmp_path / "gait.npz"))
     common = ["--steps", "1", "--no-rrd", "--no-video"]
-    assert cli.main(["validate", gait, *common, "--out", str(tmp_path / "a")], out=io.StringIO()) == 0
+    assert (
+        cli.main(["validate", gait, *common, "--out", str(tmp_path / "a")], out=io.StringIO()) == 0
+    )
     failed = ["--friction", "0.05", "--out", str(tmp_path / "b")]
     assert cli.main(["validate", gait, *common, *failed], out=io.StringIO()) == 1
 

@@ -13,13 +13,12 @@ pipelines of `gaitsim.app.pipelines`, a generator, the sweep executor). Exit cod
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import gaitsim
-from gaitsim import models
+from gaitsim import jsonio, models
 from gaitsim.errors import GaitsimError, ModelError, TrajectoryError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_OK", "main", "main_entry"]
@@ -126,13 +125,12 @@ def _cmd_demo(args: argparse.Namespace, out) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace, out) -> int:
-    import json
 
     from gaitsim.app import bench
 
     report = bench.run(quick=args.quick)
     if args.json:
-        print(json.dumps(report, indent=2, sort_keys=True), file=out)
+        print(jsonio.dumps(report), file=out)
     else:
         print(bench.format_table(report), file=out)
     return 0
@@ -208,19 +206,14 @@ def _cmd_inspect(args: argparse.Namespace, out) -> int:
         print(f"  cyclic      {swap}, advance_x {traj.cyclic.advance_x:.6g} m per step", file=out)
     prov = traj.provenance
     costs = ", ".join(f"{k}={v:.6g}" for k, v in prov.costs.items()) or "none"
-    print(f"  generator   {prov.generator} (gaitsim {prov.gaitsim_version})", file=out)
-    print(f"  parameters  {json.dumps(_plain(prov.parameters))}", file=out)
+    made = f"gaitsim {prov.gaitsim_version}" + (
+        f", MuJoCo {prov.mujoco_version}" if prov.mujoco_version else ""
+    )
+    print(f"  generator   {prov.generator} ({made})", file=out)
+    print(f"  parameters  {jsonio.dumps(prov.parameters, indent=None)}", file=out)
     print(f"  costs       {costs}", file=out)
-    print(f"  solver      {json.dumps(_plain(prov.solver))}", file=out)
+    print(f"  solver      {jsonio.dumps(prov.solver, indent=None)}", file=out)
     return 0
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, tuple):
-        return [_plain(v) for v in value]
-    return value
 
 
 def _build_parser() -> argparse.ArgumentParser:

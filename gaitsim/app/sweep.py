@@ -31,6 +31,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from gaitsim import jsonio
 from gaitsim.app import pipelines
 from gaitsim.atomic import atomic_path
 from gaitsim.errors import GaitsimError, ModelError
@@ -251,7 +252,7 @@ def _point_files(store: Path) -> list[Path]:
 
 def _write_point(store: Path, record: dict[str, Any]) -> None:
     with atomic_path(store / f"{record['key']}.json") as tmp:
-        tmp.write_text(json.dumps(record, sort_keys=True))
+        tmp.write_text(jsonio.dumps(record, indent=None))
 
 
 def _read_point(store: Path, key: str) -> dict[str, Any] | None:
