@@ -9,8 +9,6 @@
 
   <default>
     <default class="aoustin7">
-      <joint type="hinge" axis="0 1 0" damping="0" armature="0" frictionloss="0"/>
-      <motor ctrllimited="false"/>
       <site group="4" size="0.008" rgba="1 0.3 0.1 1"/>
       <default class="visual">
         <geom type="capsule" contype="0" conaffinity="0" group="2" density="0"/>
@@ -24,12 +22,12 @@
         <joint limited="false" damping="0" armature="0"/>
       </default>
       <default class="leg">
-        <joint/>
-        <motor/>
+        <joint type="hinge" axis="0 1 0" damping="0" armature="0" frictionloss="0"/>
+        <motor ctrllimited="false"/>
       </default>
       <default class="arm">
-        <joint/>
-        <motor/>
+        <joint type="hinge" axis="0 1 0" damping="0" armature="0" frictionloss="0"/>
+        <motor ctrllimited="false"/>
       </default>
     </default>
   </default>
