@@ -12,6 +12,9 @@ the application layer `gaitsim.app` imports it (tests/test_layers.py checks both
 from __future__ import annotations
 
 import importlib
+import importlib.abc
+import importlib.util
+import sys
 from typing import TYPE_CHECKING, Any
 
 from replay.controller import ComputedTorque, Gains, default_gains
@@ -43,6 +46,44 @@ _LAZY = {
     "write_rrd": "replay.rerun_log",
     "render_video": "replay.video",
 }
+
+
+def _set_mediapy_ffmpeg(mediapy: Any) -> None:
+    """Points `mediapy` at the ffmpeg binary that `imageio-ffmpeg` ships (no system ffmpeg)."""
+    import imageio_ffmpeg
+
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+
+
+class _MediapyFfmpegHook(importlib.abc.MetaPathFinder):
+    """Calls `_set_mediapy_ffmpeg` right after `mediapy` is imported, whoever imports it.
+
+    `import mediapy` costs about 2 s, so `import replay` does not import it; this finder (it only
+    ever answers for the name ``mediapy``) lets `mediapy.read_video` find ffmpeg in a session that
+    imported `replay` first, without the renderer having run.
+    """
+
+    def find_spec(self, fullname, path, target=None):  # noqa: D102 (importlib protocol)
+        if fullname != "mediapy":
+            return None
+        sys.meta_path.remove(self)  # find the real spec without us; one import is enough
+        spec = importlib.util.find_spec(fullname)
+        if spec is None or spec.loader is None:
+            return spec
+        exec_module = spec.loader.exec_module
+
+        def exec_and_configure(module):
+            exec_module(module)
+            _set_mediapy_ffmpeg(module)
+
+        spec.loader.exec_module = exec_and_configure
+        return spec
+
+
+if "mediapy" in sys.modules:
+    _set_mediapy_ffmpeg(sys.modules["mediapy"])
+elif not any(isinstance(f, _MediapyFfmpegHook) for f in sys.meta_path):
+    sys.meta_path.insert(0, _MediapyFfmpegHook())
 
 
 def __getattr__(name: str) -> Any:
