@@ -53,7 +53,14 @@ from gaitsim.errors import TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
 from replay.sim import ReplayResult
 
-__all__ = ["STEP_TIMELINE", "TIMELINE", "default_blueprint", "log_replay", "write_rrd"]
+__all__ = [
+    "STEP_TIMELINE",
+    "TIMELINE",
+    "default_blueprint",
+    "log_replay",
+    "tracking_entity",
+    "write_rrd",
+]
 
 APPLICATION_ID = "gaitsim"
 TIMELINE = "sim_time"  # duration timeline, s
@@ -381,9 +388,46 @@ def _report_markdown(result: ReplayResult, reference: GaitTrajectory | None) -> 
     return "\n".join(lines) + "\n"
 
 
-def _check_groups(result: ReplayResult) -> list[tuple[str, str]]:
-    """Returns the (source, name) of every check, in first-seen order."""
-    return list(dict.fromkeys((c.source, c.name) for c in result.checks))
+@dataclasses.dataclass(frozen=True)
+class _CheckSeries:
+    """One check's worst margin and largest tolerance per step (the rows of its plot)."""
+
+    source: str
+    name: str
+    unit: str
+    steps: list[int]
+    margin: np.ndarray
+    tolerance: np.ndarray
+
+
+def _check_series(result: ReplayResult) -> list[_CheckSeries]:
+    """Returns the checks that have a finite margin to plot, in first-seen order.
+
+    A check without one (e.g. the joint limits of a model without limits, a contact never
+    loaded) is left out of the recording *and* of the layout, so no panel is ever empty.
+    """
+    if not result.t.size:
+        return []
+    last = int(result.step[-1])
+    groups: dict[tuple[str, str], dict[int, list]] = {}
+    for c in result.checks:
+        k = last if c.step is None else int(c.step)
+        groups.setdefault((c.source, c.name), {}).setdefault(k, []).append(c)
+    out = []
+    for (source, name), rows in groups.items():
+        steps = sorted(rows)
+        margin = np.array([min(float(c.margin) for c in rows[k]) for k in steps])
+        if not np.isfinite(margin).any():
+            continue
+        tol = np.array([max(float(c.tolerance) for c in rows[k]) for k in steps])
+        unit = next((c.unit for k in steps for c in rows[k] if c.unit), "")
+        out.append(_CheckSeries(source, name, unit, steps, margin, tol))
+    return out
+
+
+def _unit(unit: str) -> str:
+    """`` (unit)`` for a panel or series name, ``""`` for a dimensionless quantity."""
+    return f" ({unit})" if unit else " (1)"
 
 
 def _log_checks(
@@ -391,23 +435,20 @@ def _log_checks(
 ) -> None:
     """Logs each check's worst margin per step, and -tolerance, at the end time of the step."""
     end_t = float(result.t[-1]) if result.t.size else 0.0
-    last = int(result.step[-1]) if result.step.size else 0
-    for source, name in _check_groups(result):
-        rows: dict[int, list] = {}
-        for c in result.checks:
-            if (c.source, c.name) != (source, name):
-                continue
-            k = last if c.step is None else int(c.step)
-            rows.setdefault(k, []).append(c)
-        steps = sorted(rows)
-        margin = np.array([min(float(c.margin) for c in rows[k]) for k in steps])
-        tol = np.array([max(float(c.tolerance) for c in rows[k]) for k in steps])
-        if not np.isfinite(margin).any():
-            continue  # e.g. limits of a model without limits: nothing to plot
+    for series in _check_series(result):
+        source, name, steps = series.source, series.name, series.steps
+        margin, tol = series.margin, series.tolerance
         times = [bounds.get(k, (end_t, end_t))[1] for k in steps]
         index = _index(times, steps)
         values = np.stack([np.where(np.isfinite(margin), margin, np.nan), -tol], axis=1)
-        _series(rec, f"/plots/checks/{source}/{name}", index, values, ["margin", "-tolerance"])
+        unit = f", {series.unit}" if series.unit else ""
+        _series(
+            rec,
+            f"/plots/checks/{source}/{name}",
+            index,
+            values,
+            [f"margin{unit}", f"-tolerance{unit}"],
+        )
 
 
 def _reference_steps(
@@ -432,20 +473,29 @@ def _log_reference_series(
     steps = _reference_steps(reference, biped, bounds)
     if not steps:
         return
-    times = np.concatenate([start + ref.t - ref.t[0] for start, ref in steps])
+    # each step of the reference is shown while that step is replayed: cut where the next
+    # replayed step starts, so that sim_time and step both increase along the rows
+    starts = [start for start, _ in steps]
+    keep = []
+    for i, (start, ref) in enumerate(steps):
+        t = start + ref.t - ref.t[0]
+        keep.append(t < starts[i + 1] if i + 1 < len(steps) else np.ones(t.size, bool))
+    times = np.concatenate(
+        [start + ref.t[m] - ref.t[0] for (start, ref), m in zip(steps, keep, strict=True)]
+    )
     step_ids = np.concatenate(
-        [np.full(ref.t.size, k) for k, (_, ref) in zip(sorted(bounds), steps, strict=False)]
+        [np.full(int(m.sum()), k) for k, m in zip(sorted(bounds), keep, strict=False)]
     )
     index = _index(times, step_ids)
-    ctrl = np.concatenate([ref.ctrl for _, ref in steps])
-    names = [f"{a} (reference)" for a in biped.actuator_names]
+    ctrl = np.concatenate([ref.ctrl[m] for (_, ref), m in zip(steps, keep, strict=True)])
+    names = [f"{a} (reference), N*m" for a in biped.actuator_names]
     _series(rec, "/plots/torque/reference", index, ctrl, names)
     if reference.contact_forces:
         for site in biped.all_contact_sites:
             rows = []
-            for _, ref in steps:
+            for (_, ref), m in zip(steps, keep, strict=True):
                 f = (ref.contact_forces or {}).get(site)
-                rows.append(np.full((ref.t.size, 2), np.nan) if f is None else f)
+                rows.append(np.full((int(m.sum()), 2), np.nan) if f is None else f[m])
             force = np.concatenate(rows)
             if np.isfinite(force).any():
                 _series(
@@ -453,7 +503,7 @@ def _log_reference_series(
                     f"/plots/force/reference/{site}",
                     index,
                     force[:, ::-1],
-                    ["normal F_z (reference)", "tangential F_x (reference)"],
+                    ["normal F_z (reference), N", "tangential F_x (reference), N"],
                 )
 
 
@@ -472,21 +522,24 @@ def default_blueprint(result: ReplayResult) -> rrb.Blueprint:
 def _blueprint(result: ReplayResult, biped: models.Biped) -> rrb.Blueprint:
     joints = [biped.joint_names[d] for d in biped.actuated_dofs]
     checks = [
-        rrb.TimeSeriesView(name=f"{src} {name}", origin=f"/plots/checks/{src}/{name}")
-        for src, name in _check_groups(result)
+        rrb.TimeSeriesView(
+            name=f"{c.source} {c.name} margin{_unit(c.unit)}",
+            origin=f"/plots/checks/{c.source}/{c.name}",
+        )
+        for c in _check_series(result)
     ]
     x0 = float(result.qpos[0, biped.joint_index("rootx")]) if result.t.size else 0.0
     plots = rrb.Tabs(
         rrb.Grid(
-            *[rrb.TimeSeriesView(name=j, origin=f"/plots/joints/{j}") for j in joints],
+            *[rrb.TimeSeriesView(name=f"{j} (rad)", origin=f"/plots/joints/{j}") for j in joints],
             name="joints",
         ),
-        rrb.TimeSeriesView(name="tracking error", origin="/plots/tracking_error"),
-        rrb.TimeSeriesView(name="torques", origin="/plots/torque"),
-        rrb.TimeSeriesView(name="contact forces", origin="/plots/force"),
-        rrb.TimeSeriesView(name="friction cone", origin="/plots/friction"),
+        rrb.TimeSeriesView(name="tracking error (rad)", origin="/plots/tracking_error"),
+        rrb.TimeSeriesView(name="torques (N*m)", origin="/plots/torque"),
+        rrb.TimeSeriesView(name="contact forces (N)", origin="/plots/force"),
+        rrb.TimeSeriesView(name="friction cone usage (1)", origin="/plots/friction"),
         rrb.TimeSeriesView(
-            name="ZMP and CoM", origin="/plots", contents=["/plots/zmp/**", "/plots/com"]
+            name="ZMP and CoM (m)", origin="/plots", contents=["/plots/zmp/**", "/plots/com"]
         ),
         rrb.Grid(*checks, name="check margins")
         if checks
@@ -497,11 +550,13 @@ def _blueprint(result: ReplayResult, biped: models.Biped) -> rrb.Blueprint:
     view3d = rrb.Spatial3DView(
         name="biped",
         origin="/world",
+        # the eye starts beside the first pose and follows the root body (the trunk) as it walks
         eye_controls=rrb.EyeControls3D(
             kind=rrb.Eye3DKind.Orbital,
             position=(x0, -3.5, 1.0),
             look_target=(x0, 0.0, 0.8),
             eye_up=(0.0, 0.0, 1.0),
+            tracking_entity=tracking_entity(biped),
         ),
     )
     return rrb.Blueprint(
@@ -513,6 +568,11 @@ def _blueprint(result: ReplayResult, biped: models.Biped) -> rrb.Blueprint:
         rrb.TimePanel(timeline=TIMELINE),
         collapse_panels=False,
     )
+
+
+def tracking_entity(biped: models.Biped) -> str:
+    """The entity the 3D view follows: the root body of the biped (its trunk), ``/world/trunk``."""
+    return _body_path(biped.model, 1)
 
 
 def _check_inputs(result: ReplayResult, reference: GaitTrajectory | None) -> models.Biped:
@@ -619,21 +679,23 @@ def _log_contacts(
                 indexes=index,
                 columns=rr.LineStrips3D.columns(strips=list(strips[on])).partition(on.astype(int)),
             )
-        _series(rec, f"/plots/force/{side}", index, f[:, ::-1], ["normal F_z", "tangential F_x"])
+        _series(
+            rec, f"/plots/force/{side}", index, f[:, ::-1], ["normal F_z, N", "tangential F_x, N"]
+        )
         usage = _friction_usage(f, mu)
         _series(
             rec,
             f"/plots/friction/{side}",
             index,
             np.stack([usage, np.ones(n)], axis=1),
-            [f"|F_t|/(mu F_n), mu = {mu:g}", "limit"],
+            [f"|F_t|/(mu F_n), mu = {mu:g} (1)", "limit (1)"],
         )
         _series(
             rec,
             f"/plots/zmp/{side}",
             index,
             np.stack([foot["zmp"], foot["xmin"], foot["xmax"]], axis=1),
-            ["ZMP x", "support min x", "support max x"],
+            ["ZMP x, m", "support min x, m", "support max x, m"],
         )
 
 
@@ -649,14 +711,18 @@ def _log_joints(
             f"/plots/joints/{joint}",
             index,
             np.stack([result.qpos[:, d], result.qpos_ref[:, d]], axis=1),
-            ["measured", "reference"],
+            ["measured, rad", "reference, rad"],
             colors=[(60, 130, 230, 255), (160, 160, 160, 255)],
         )
     names = [biped.joint_names[d] for d in dofs]
     _series(
-        rec, "/plots/tracking_error", index, result.qpos_ref[:, dofs] - result.qpos[:, dofs], names
+        rec,
+        "/plots/tracking_error",
+        index,
+        result.qpos_ref[:, dofs] - result.qpos[:, dofs],
+        [f"{n}, rad" for n in names],
     )
-    _series(rec, "/plots/torque", index, result.ctrl, list(biped.actuator_names))
+    _series(rec, "/plots/torque", index, result.ctrl, [f"{a}, N*m" for a in biped.actuator_names])
 
 
 def _log(
@@ -722,7 +788,7 @@ def _log(
         rr.LineStrips3D([ref_kin.com], colors=[_GHOST_RGBA], radii=[0.004]),
         static=True,
     )
-    _series(rec, "/plots/com", index, kin.com[:, [0, 2]], ["CoM x", "CoM z"])
+    _series(rec, "/plots/com", index, kin.com[:, [0, 2]], ["CoM x, m", "CoM z, m"])
 
     _log_contacts(rec, result, biped, kin, index)
     _log_joints(rec, result, biped, index)

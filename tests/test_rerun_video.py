@@ -5,6 +5,7 @@ import json
 import math
 import shutil
 import subprocess
+import sys
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -14,7 +15,6 @@ import mujoco
 import numpy as np
 import pyarrow as pa
 import pytest
-from conftest import REPO
 from rerun.chunk import RrdReader
 
 import replay
@@ -53,6 +53,62 @@ def _temporal(batches: list[pa.RecordBatch], component: str) -> tuple[np.ndarray
     t = np.concatenate(times)
     order = np.argsort(t, kind="stable")
     return t[order], [values[i] for i in order]
+
+
+def _views(path: Path) -> dict[str, dict]:
+    """The stored layout's views: view entity -> its blueprint components (last values)."""
+    reader = RrdReader(path)
+    (store,) = reader.blueprints()
+    views: dict[str, dict] = defaultdict(dict)
+    for chunk in reader.stream(store=store):
+        if not chunk.entity_path.startswith("/view/"):
+            continue
+        view = "/".join(chunk.entity_path.split("/")[:3])
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if ":" in name:
+                views[view][name] = batch.column(name).to_pylist()[-1]
+    return views
+
+
+def _matches(expression: str, entities: set[str]) -> bool:
+    """Whether a view's query expression (``/a/**`` or ``/a``) names a logged entity."""
+    if expression.endswith("/**"):
+        root = expression[:-3]
+        return any(e == root or e.startswith(root + "/") for e in entities)
+    return expression in entities
+
+
+def _assert_layout_sound(path: Path, batches: dict, biped: models.Biped) -> dict[str, dict]:
+    """The 3D view follows the trunk; every panel shows logged entities; units on every plot."""
+    views = _views(path)
+    logged = set(batches)
+    spatial = [v for v in views.values() if v["ViewBlueprint:class_identifier"] == ["3D"]]
+    assert len(spatial) == 1
+    (view3d,) = spatial
+    assert view3d["EyeControls3D:tracking_entity"] == ["/world/trunk"]
+    assert "/world/trunk" in logged and biped.model.body(1).name == "trunk"
+    for v in views.values():
+        if "ViewBlueprint:class_identifier" not in v:
+            continue
+        name = v["ViewBlueprint:display_name"][0]
+        origin = v["ViewBlueprint:space_origin"][0]
+        queries = [q.replace("$origin", origin) for q in v.get("ViewContents:query", [origin])]
+        for q in queries:
+            assert _matches(q, logged), f"panel {name!r} shows {q}, which was never logged"
+        if v["ViewBlueprint:class_identifier"] == ["TimeSeries"]:
+            assert name.endswith(")") and "(" in name, f"panel {name!r} has no unit"
+    return views
+
+
+def _assert_timelines_sorted(batches: dict) -> None:
+    """``sim_time`` and ``step`` never decrease along any entity (its chunks in stream order)."""
+    for entity, chunks in batches.items():
+        for timeline in ("sim_time", "step"):
+            cols = [b.column(timeline) for b in chunks if timeline in b.schema.names]
+            if cols:
+                values = np.concatenate([c.cast(pa.int64()).to_numpy() for c in cols])
+                assert np.all(np.diff(values) >= 0), f"{entity}: {timeline} unsorted"
 
 
 def _ns(t) -> np.ndarray:
@@ -103,6 +159,24 @@ def test_recording_holds_bodies_plots_events_and_the_layout(recording, batches, 
     }  # fmt: skip
     assert expected <= set(batches), sorted(expected - set(batches))
     assert "/world/support/left" not in batches  # point feet: no support interval
+
+
+def test_layout_follows_the_trunk_and_every_panel_is_logged(recording, batches, replay_10):
+    biped = models.load_model(replay_10.model, **replay_10.variant)
+    views = _assert_layout_sound(recording, batches, biped)
+    names = {v["ViewBlueprint:display_name"][0] for v in views.values() if len(v) > 1}
+    assert {"torques (N*m)", "contact forces (N)", "tracking error (rad)"} <= names
+    assert "simulation tracking margin (rad)" in names
+    # checks with no finite margin (e.g. unloaded contacts) get neither an entity nor a panel
+    plotted = {f"/plots/checks/{c.source}/{c.name}" for c in replay_10.checks}
+    shown = {v["ViewBlueprint:space_origin"][0] for v in views.values() if len(v) > 1}
+    for path in plotted - shown:
+        assert path not in batches
+
+
+def test_timelines_are_sorted_for_every_entity(batches):
+    _assert_timelines_sorted(batches)
+    assert "/plots/torque/reference" in batches  # the reference series, cut per replayed step
 
 
 def test_body_poses_match_mj_kinematics(batches, replay_10):
@@ -224,6 +298,8 @@ def test_a_footed_run_that_falls(tmp_path):
     np.testing.assert_allclose(np.array(strips[on[0]][0])[:, 0], [heel[0], toe[0]], atol=1e-5)
     _, text = _temporal(batches["/events"], "TextLog:text")
     assert any(r[0].startswith("run ended early: fell: hip below") for r in text)
+    _assert_layout_sound(path, batches, models.load_model("kaddar9"))
+    _assert_timelines_sorted(batches)
 
 
 def test_logging_ten_steps_takes_well_under_a_second(replay_10, ballistic_gait, tmp_path):
@@ -243,13 +319,12 @@ def test_the_reference_must_be_the_replayed_gait(replay_10, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.skipif(
-    not (REPO / ".venv/bin/rerun").exists() and not shutil.which("rerun"),
-    reason="no rerun CLI",
-)
+RERUN_CLI = Path(sys.executable).parent / "rerun"  # rerun-sdk installs it beside python
+
+
+@pytest.mark.skipif(not RERUN_CLI.exists() and not shutil.which("rerun"), reason="no rerun CLI")
 def test_rerun_verifies_the_file(recording):
-    exe = REPO / ".venv/bin/rerun"
-    exe = str(exe) if exe.exists() else shutil.which("rerun")
+    exe = str(RERUN_CLI) if RERUN_CLI.exists() else shutil.which("rerun")
     res = subprocess.run([exe, "rrd", "verify", str(recording)], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
 
