@@ -10,16 +10,28 @@ The tracking task:
 
 * ``initialize_episode`` puts the biped at the gait's initial state (``qpos[0]``, ``qvel[0]``);
   physics time 0 is the gait's ``t[0]``.
-* Observations (an ``OrderedDict`` of float64 arrays): the state ``qpos`` (nq,) and ``qvel``
-  (nv,); the phase: ``phase_index`` (index of the phase in the step's schedule),
-  ``phase_progress`` and ``step_progress`` (fractions in [0, 1]), ``phase_kind`` (one-hot over
-  `gaitsim.trajectory.PHASE_KINDS`); the reference at the current time ``reference_qpos``
-  (nq,) and ``reference_qvel`` (nv,), linearly interpolated between samples, steps chained with
-  ``gait.step(k, biped)`` when the gait has a cyclic relabelling; and ``hip_height`` (m),
-  ``trunk_pitch`` (rad), ``contact_heights`` (nsites,) m and ``ground_reaction`` (2, 3) N.
-* Actions are the actuator torques, N*m, in ``ctrl`` order. The bound is the actuator's
-  ``ctrlrange`` where it is limited, else ``±torque_bound`` (default 300 N*m); actions outside
-  it are clipped.
+* Observations (an ``OrderedDict`` of float64 arrays), following dm_control's walker: nothing
+  depends on where the biped is along the floor (no absolute ``rootx``). ``position`` (nq - 1,)
+  is ``qpos`` without ``rootx`` (rootz m, then the angles, rad), ``velocity`` (nv,) is ``qvel``
+  (m/s, rad/s), ``orientations`` (nbody - 1, 2) the xx and xz entries of every body's world
+  rotation (walker's ``orientations``); the phase: ``phase_index`` (index of the phase in the
+  step's schedule), ``phase_progress`` and ``step_progress`` (fractions in [0, 1]),
+  ``phase_kind`` (one-hot over `gaitsim.trajectory.PHASE_KINDS`); the reference at the current
+  time, linearly interpolated between samples, steps chained with ``gait.step(k, biped)`` when
+  the gait has a cyclic relabelling: ``reference_position`` (nq - 1,), ``reference_velocity``
+  (nv,) and ``reference_dx`` (m, the reference's rootx minus the biped's: how far ahead the
+  reference is); and ``hip_height`` (m), ``trunk_pitch`` (rad), ``contact_heights`` (nsites,) m
+  and ``ground_reaction`` (2, 3) N.
+* Actions are the actuator torques, N*m, in ``ctrl`` order, bounded per joint
+  (`torque_bounds`): the actuator's ``ctrlrange`` where it is limited (no gaitsim model limits
+  it); else, for a joint that carries a flat foot (the ankles of ``kaddar9``), the largest
+  torque the foot can pass to the floor before it tips, ``m g`` times the farthest heel or toe
+  (horizontally, at the ``home`` pose; 59.7 N*m for ``kaddar9``), since a larger torque only
+  spins the foot (±300 N*m on the 0.68 kg foot made MuJoCo report ``mjWARN_BADQACC`` within
+  0.2 s); else ``±torque_bound`` (default 300 N*m). Actions outside the bounds are clipped.
+  Uniform random actions inside the bounds never break the physics of any model or variant
+  (tests/test_envs.py runs them; the swing foot of ``kaddar9`` still spins up to about
+  1,400 rad/s under them, with no joint damping in the paper's model).
 * Reward ``exp(-||q_ref - q||^2 / sigma^2)`` over the actuated joint angles, in [0, 1]
   (default ``sigma`` = 0.5 rad).
 * A fall (hip height < 0.5 m or |trunk pitch| > 1 rad) ends the episode with discount 0. A gait
@@ -37,6 +49,7 @@ import os
 from collections.abc import Mapping
 from typing import Any
 
+import mujoco
 import numpy as np
 from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import wrapper
@@ -61,6 +74,7 @@ __all__ = [
     "TrackTask",
     "load",
     "standing_reference",
+    "torque_bounds",
 ]
 
 _CONTROL_TIMESTEP = 0.01  # s, 10 physics steps of 1 ms
@@ -98,6 +112,17 @@ class Physics(dm_mujoco.Physics):
     def joint_velocities(self) -> np.ndarray:
         """Returns the actuated joint velocities (nu,), rad/s."""
         return self.named.data.qvel[list(self.actuated_joint_names())].copy()
+
+    def root_x_index(self) -> int:
+        """Returns the ``qpos`` index of the ``rootx`` slide (the position along the floor)."""
+        return int(self.model.jnt_qposadr[self.model.name2id("rootx", "joint")])
+
+    def orientations(self) -> np.ndarray:
+        """Returns the xx and xz entries of every moving body's world rotation (nbody - 1, 2).
+
+        As dm_control's walker: in the x-z plane they are (cos, sin) of the body's pitch.
+        """
+        return self.data.xmat[1:, [0, 2]].copy()
 
     def hip_position(self) -> np.ndarray:
         """Returns the ``hip`` site in the world frame, (x, z) in m."""
@@ -237,6 +262,7 @@ class TrackTask(base.Task):
         self._biped = biped
         self._sigma = float(sigma)
         self._torque_bound = float(torque_bound)
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None
         self._steps: collections.OrderedDict[int, GaitTrajectory] = collections.OrderedDict()
 
     @property
@@ -294,11 +320,10 @@ class TrackTask(base.Task):
         super().initialize_episode(physics)
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
-        """Returns the torque bounds (nu,), N*m: ``ctrlrange`` or ``±torque_bound``."""
-        limited = physics.model.actuator_ctrllimited.astype(bool)
-        ranges = physics.model.actuator_ctrlrange
-        lo = np.where(limited, ranges[:, 0], -self._torque_bound)
-        hi = np.where(limited, ranges[:, 1], self._torque_bound)
+        """Returns the per-joint torque bounds (nu,), N*m (`torque_bounds`)."""
+        if self._bounds is None:
+            self._bounds = torque_bounds(physics.model, torque_bound=self._torque_bound)
+        lo, hi = self._bounds
         names = [physics.model.id2name(i, "actuator") for i in range(physics.model.nu)]
         return specs.BoundedArray(
             shape=(physics.model.nu,),
@@ -323,15 +348,18 @@ class TrackTask(base.Task):
         kind = np.zeros(len(PHASE_KINDS))
         kind[PHASE_KINDS.index(phase.kind)] = 1.0
         ref_qpos, ref_qvel = self.reference_at(time)
+        rootx = physics.root_x_index()
         obs: collections.OrderedDict[str, np.ndarray] = collections.OrderedDict()
-        obs["qpos"] = physics.data.qpos.copy()
-        obs["qvel"] = physics.data.qvel.copy()
+        obs["position"] = np.delete(physics.data.qpos, rootx)
+        obs["velocity"] = physics.data.qvel.copy()
+        obs["orientations"] = physics.orientations()
         obs["phase_index"] = np.array(float(index))
         obs["phase_progress"] = np.array((t_in - phase.t0) / (phase.t1 - phase.t0))
         obs["step_progress"] = np.array((t_in - float(step.t[0])) / step.duration)
         obs["phase_kind"] = kind
-        obs["reference_qpos"] = ref_qpos
-        obs["reference_qvel"] = ref_qvel
+        obs["reference_position"] = np.delete(ref_qpos, rootx)
+        obs["reference_velocity"] = ref_qvel
+        obs["reference_dx"] = np.array(ref_qpos[rootx] - physics.data.qpos[rootx])
         obs["hip_height"] = np.array(physics.hip_height())
         obs["trunk_pitch"] = np.array(physics.trunk_pitch())
         obs["contact_heights"] = physics.contact_site_heights()
@@ -365,6 +393,45 @@ class TrackTask(base.Task):
 
 
 TASKS: Mapping[str, type[TrackTask]] = {"track": TrackTask}
+
+
+def torque_bounds(
+    model: Any, *, torque_bound: float = DEFAULT_TORQUE_BOUND
+) -> tuple[np.ndarray, np.ndarray]:
+    """Returns the per-actuator torque bounds (lower, upper), each (nu,), N*m.
+
+    Rules, in order: the actuator's ``ctrlrange`` if it is limited; for a joint whose body holds
+    two or more contact sites (a flat foot: the ankle), ``m g r``, the torque that tips the
+    foot about its heel or toe with the whole weight ``m g`` on it, ``r`` the largest horizontal
+    distance from the joint to the foot's sites at the ``home`` pose; else ``±torque_bound``.
+
+    Args:
+        model: the compiled model (a `mujoco.MjModel`, or dm_control's wrapper of one) with a
+            ``home`` keyframe and its contact sites named ``*_heel``, ``*_toe`` or ``*_tip``.
+        torque_bound: the bound of every other joint, N*m (> 0).
+
+    Returns:
+        ``(lower, upper)`` with ``lower = -upper`` where no ctrlrange says otherwise.
+    """
+    m = getattr(model, "ptr", model)
+    data = mujoco.MjData(m)
+    data.qpos[:] = m.key("home").qpos
+    mujoco.mj_kinematics(m, data)
+    weight = float(m.body_subtreemass[1]) * float(np.linalg.norm(m.opt.gravity))
+    sites = [i for i in range(m.nsite) if m.site(i).name.endswith(("_heel", "_toe", "_tip"))]
+    hi = np.full(m.nu, float(torque_bound))
+    for a in range(m.nu):
+        joint = int(m.actuator_trnid[a, 0])
+        body = int(m.jnt_bodyid[joint])
+        on_body = [i for i in sites if int(m.site_bodyid[i]) == body]
+        if len(on_body) >= 2:
+            reach = max(abs(data.site_xpos[i][0] - data.xanchor[joint][0]) for i in on_body)
+            hi[a] = min(hi[a], weight * reach)
+    lo = -hi
+    limited = m.actuator_ctrllimited.astype(bool)
+    lo = np.where(limited, m.actuator_ctrlrange[:, 0], lo)
+    hi = np.where(limited, m.actuator_ctrlrange[:, 1], hi)
+    return lo, hi
 
 
 def _check_positive(name: str, value: Any) -> float:

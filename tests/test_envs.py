@@ -7,6 +7,8 @@ import mujoco
 import numpy as np
 import pytest
 from absl.testing import absltest
+from conftest import VARIANTS, variant_id
+from dm_control.rl.control import PhysicsError
 from dm_env import test_utils
 
 from gaitsim import envs, models
@@ -22,19 +24,18 @@ _GAITS = {
 
 class _Conformance(test_utils.EnvironmentTestMixin):
     model = ""
+    variant: dict = {}
 
     def make_object_under_test(self):
         # 0.1 s episodes so the 20-action sequence crosses LAST -> FIRST
         return envs.load(self.model, gait=_GAITS[self.model](), time_limit=0.1)
 
     def make_action_sequence(self):
-        # seeded torques within a tenth of the bounds: the mixin's default repeats the lower
-        # bound (-300 N*m on every joint), which throws kaddar9 about at hundreds of rad/s until
-        # MuJoCo reports an unstable state (measured with its 0.5 mm contact spheres)
+        # uniform random torques over the whole action spec
         spec = self.environment.action_spec()
         rng = np.random.default_rng(0)
         for _ in range(20):
-            yield rng.uniform(0.1 * spec.minimum, 0.1 * spec.maximum)
+            yield rng.uniform(spec.minimum, spec.maximum)
 
 
 class Aoustin7ConformanceTest(_Conformance, absltest.TestCase):
@@ -49,13 +50,90 @@ class Roussel4ConformanceTest(_Conformance, absltest.TestCase):
     model = "roussel4"
 
 
+class _VariantConformance(_Conformance):
+    """Every registered model variant, standing reference, uniform random in-spec torques."""
+
+    def make_object_under_test(self):
+        return envs.load(self.model, variant=self.variant, time_limit=0.1)
+
+
+for _case in VARIANTS:
+    _cls = type(
+        "Conformance_" + variant_id(_case).replace("-", "_").replace("=", "_").replace(".", "_"),
+        (_VariantConformance, absltest.TestCase),
+        {"model": _case[0], "variant": dict(_case[1])},
+    )
+    globals()[_cls.__name__] = _cls
+del _case, _cls
+
+
+@pytest.mark.parametrize("case", VARIANTS, ids=[variant_id(c) for c in VARIANTS])
+def test_random_in_spec_torques_never_break_the_physics(case):
+    """Uniform random actions over the spec, 3 s episodes (most end in a fall) x 4 seeds.
+
+    ±300 N*m on kaddar9's 0.68 kg ankle raised PhysicsError (mjWARN_BADQACC) within 0.2 s.
+    """
+    name, variant = case
+    env = envs.load(name, variant=variant, time_limit=3.0)
+    spec = env.action_spec()
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        step = env.reset()
+        while not step.last():
+            try:
+                step = env.step(rng.uniform(spec.minimum, spec.maximum))
+            except PhysicsError as e:  # pragma: no cover - the failure this test guards
+                pytest.fail(f"{variant_id(case)} seed {seed} t = {env.physics.time():.3f}: {e}")
+        assert np.isfinite(env.physics.data.qvel).all()
+
+
+def test_torque_bounds_are_physical_per_joint():
+    biped = models.load_model("kaddar9", arms="active")
+    lo, hi = envs.torque_bounds(biped.model)
+    names = [biped.model.actuator(a).name for a in range(biped.model.nu)]
+    weight = biped.model.body_subtreemass[1] * 9.81
+    for name, low, high in zip(names, lo, hi, strict=True):
+        assert low == -high
+        if name.endswith("ankle"):
+            assert high == pytest.approx(weight * 0.135, rel=1e-9)  # toe 0.135 m ahead
+            assert high == pytest.approx(59.66, abs=0.01)
+        else:
+            assert high == envs.DEFAULT_TORQUE_BOUND
+    env = envs.load("kaddar9", variant={"arms": "active"})
+    np.testing.assert_array_equal(env.action_spec().maximum, hi)
+    # point feet carry no ankle: every aoustin7 joint gets the default bound
+    lo7, hi7 = envs.torque_bounds(models.load_model("aoustin7").model, torque_bound=80.0)
+    np.testing.assert_array_equal(hi7, 80.0)
+
+
+def test_observations_do_not_depend_on_the_position_along_the_floor():
+    env = envs.load("kaddar9")
+    env.reset()
+    physics = env.physics
+    before = env.task.get_observation(physics)
+    physics.named.data.qpos["rootx"] += 3.0
+    physics.forward()
+    after = env.task.get_observation(physics)
+    for key in before:
+        if key == "reference_dx":
+            assert after[key] == pytest.approx(before[key] - 3.0)
+        else:
+            np.testing.assert_allclose(after[key], before[key], atol=1e-9, err_msg=key)
+    assert before["position"].shape == (physics.model.nq - 1,)
+    assert before["orientations"].shape == (physics.model.nbody - 1, 2)
+
+
 @pytest.mark.parametrize("name", sorted(_GAITS))
 def test_reward_is_one_at_reset(name):
     gait = _GAITS[name]()
     env = envs.load(name, gait=gait)
     step = env.reset()
-    np.testing.assert_array_equal(step.observation["qpos"], gait.qpos[0])
-    np.testing.assert_array_equal(step.observation["reference_qpos"], gait.qpos[0])
+    rootx = env.physics.root_x_index()
+    np.testing.assert_array_equal(step.observation["position"], np.delete(gait.qpos[0], rootx))
+    np.testing.assert_array_equal(
+        step.observation["reference_position"], np.delete(gait.qpos[0], rootx)
+    )
+    assert step.observation["reference_dx"] == 0.0
     assert env.task.get_reward(env.physics) == 1.0
 
 
@@ -76,15 +154,25 @@ def test_reference_is_the_gait_sample_at_the_current_time():
     step = env.reset()
     for _ in range(3):
         step = env.step(np.zeros(env.action_spec().shape))
-    np.testing.assert_allclose(step.observation["reference_qpos"], gait.qpos[3], atol=1e-12)
-    np.testing.assert_allclose(step.observation["reference_qvel"], gait.qvel[3], atol=1e-12)
+    rootx = env.physics.root_x_index()
+    obs = step.observation
+    np.testing.assert_allclose(
+        obs["reference_position"], np.delete(gait.qpos[3], rootx), atol=1e-12
+    )
+    np.testing.assert_allclose(obs["reference_velocity"], gait.qvel[3], atol=1e-12)
+    x = env.physics.data.qpos[rootx]
+    assert obs["reference_dx"] == pytest.approx(gait.qpos[3, rootx] - x, abs=1e-12)
     assert step.observation["phase_progress"] == pytest.approx(0.03 / 0.5)
     # the second step is the mirrored, advanced copy: gait.step(1, biped)
     env.physics.data.time = 0.5 + 0.07
     obs = env.task.get_observation(env.physics)
     second = gait.step(1, biped)
-    np.testing.assert_allclose(obs["reference_qpos"], second.qpos[7], atol=1e-12)
-    np.testing.assert_allclose(obs["reference_qvel"], second.qvel[7], atol=1e-12)
+    np.testing.assert_allclose(
+        obs["reference_position"], np.delete(second.qpos[7], rootx), atol=1e-12
+    )
+    np.testing.assert_allclose(obs["reference_velocity"], second.qvel[7], atol=1e-12)
+    x = env.physics.data.qpos[rootx]
+    assert obs["reference_dx"] == pytest.approx(second.qpos[7, rootx] - x, abs=1e-12)
     np.testing.assert_array_equal(obs["phase_kind"], [1.0, 0.0])  # single support
 
 
