@@ -180,6 +180,7 @@ def demo(
         mu=mu,
         starts=DEMO["starts"],
     )
+    out_dir.mkdir(parents=True, exist_ok=True)  # the trajectory writer wants its folder
     gait.trajectory.save(out_dir / "gait.npz")
     _say(
         log,
