@@ -13,8 +13,7 @@ import sys
 
 import pytest
 
-from gaitsim import sweep
-from gaitsim.app import cli
+from gaitsim.app import cli, sweep
 from gaitsim.gaits import cyclic
 from gaitsim.pendulum import resonant_springs
 from gaitsim.trajectory import GaitTrajectory
@@ -172,7 +171,6 @@ def test_resonant_springs_solve_eq_23():
         assert n * arm_period(k) == pytest.approx(2 * 0.55, rel=1e-9)
 
 
-@pytest.mark.slow
 def test_generate_cyclic_end_to_end_with_the_real_optimiser(tmp_path):
     res = subprocess.run(
         [

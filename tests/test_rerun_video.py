@@ -449,7 +449,6 @@ def test_validate_opt_outs_and_bad_slowmo(ballistic_gait, tmp_path, capsys):
     )
 
 
-@pytest.mark.slow
 def test_demo_writes_and_names_the_recording_and_the_video(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     out = io.StringIO()
