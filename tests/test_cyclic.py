@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import mujoco
 import numpy as np
 import pytest
@@ -9,6 +13,7 @@ import pytest
 from gaitsim import dynamics
 from gaitsim.gaits import cyclic, cyclic_eval
 from gaitsim.gaits import kaddar_step as ks
+from gaitsim.trajectory import GaitTrajectory
 
 
 @pytest.fixture(scope="module")
@@ -17,8 +22,28 @@ def active_gait():
 
 
 @pytest.fixture(scope="module")
-def bound_gait():
-    return cyclic.optimize(cyclic.problem_for("bound", speed=1.0))
+def bound_cli(tmp_path_factory):
+    """``gaitsim generate cyclic --arms bound --speed 1.0`` in a fresh process: the CLI end to end
+    with the real optimiser (its problem is ``cyclic.problem_for("bound", speed=1.0)``), run once;
+    its report is the bound optimum the other tests compare with."""
+    out = tmp_path_factory.mktemp("bound")
+    argv = ["generate", "cyclic", "--arms", "bound", "--speed", "1.0"]
+    argv += ["--report", str(out / "report.json"), "-o", str(out / "g.npz")]
+    res = subprocess.run(
+        [sys.executable, "-m", "gaitsim", *argv], capture_output=True, text=True, timeout=900
+    )
+    return res, out
+
+
+def test_generate_cyclic_end_to_end_with_the_real_optimiser(bound_cli):
+    res, out = bound_cli
+    assert res.returncode == 0, res.stderr
+    report = json.loads((out / "report.json").read_text())
+    gait = GaitTrajectory.load(out / "g.npz")
+    assert gait.provenance.costs["C_Gamma"] > 0
+    assert gait.provenance.costs["C_Gamma"] == pytest.approx(report["C_Gamma"], rel=1e-12)
+    assert report["solver"]["iterations"] > 0 and report["solver"]["method"] != "none"
+    assert "feasible (nodes)         True" in res.stdout
 
 
 def test_hermite_boundary_conditions():
@@ -134,10 +159,13 @@ def test_appendix_a_split_minimises_torques_brute_force():
     assert checked > 0
 
 
-def test_optimum_active_below_bound_at_1ms(active_gait, bound_gait):
-    assert active_gait.feasible and bound_gait.feasible
-    assert len(active_gait.x) == 27 and len(bound_gait.x) == 19
-    assert active_gait.cost < bound_gait.cost
+def test_optimum_active_below_bound_at_1ms(active_gait, bound_cli):
+    res, out = bound_cli
+    assert res.returncode == 0, res.stderr
+    bound = json.loads((out / "report.json").read_text())
+    assert active_gait.feasible and bound["feasible"]
+    assert len(active_gait.x) == 27 and len(bound["variables"]) == 19
+    assert active_gait.cost < bound["C_Gamma"]
     assert 0.2 < active_gait.variables["d"] < 1.0
 
 

@@ -3,13 +3,12 @@
 The fast tests run with ``--maxiter 0``: the real start point is evaluated without SLSQP (one
 optimisation takes tens of seconds; tests/test_cyclic.py optimises for real). Everything else
 (problem, evaluation, fine-grid check, trajectory file, MuJoCo replay, sweep store, resume) is
-the shipped code path. The CLI with the optimiser end to end is the ``slow`` test.
+the shipped code path. The CLI with the real optimiser end to end is in tests/test_cyclic.py
+(``test_generate_cyclic_end_to_end_with_the_real_optimiser``), where its optimum is shared.
 """
 
 import csv
 import io
-import subprocess
-import sys
 
 import pytest
 
@@ -169,29 +168,6 @@ def test_resonant_springs_solve_eq_23():
 
     for n, k in resonant_springs(arm_period, 0.55, 40.0):
         assert n * arm_period(k) == pytest.approx(2 * 0.55, rel=1e-9)
-
-
-def test_generate_cyclic_end_to_end_with_the_real_optimiser(tmp_path):
-    res = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "gaitsim",
-            "generate",
-            "cyclic",
-            "--arms",
-            "bound",
-            "--speed",
-            "1.0",
-            "-o",
-            str(tmp_path / "g.npz"),
-        ],  # fmt: skip
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert res.returncode == 0, res.stderr
-    assert GaitTrajectory.load(tmp_path / "g.npz").provenance.costs["C_Gamma"] > 0
 
 
 def test_multi_start_tries_distinct_starts_and_keeps_the_best(monkeypatch):
