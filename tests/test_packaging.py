@@ -48,6 +48,20 @@ def test_every_imported_package_is_declared():
     assert not missing, f"imported but not declared in pyproject.toml: {missing}"
 
 
+def test_every_package_the_tests_import_is_in_the_test_extra():
+    declared = {_name(r) for r in PROJECT["dependencies"]}
+    declared |= {_name(r) for r in PROJECT["optional-dependencies"]["test"]}
+    providers = metadata.packages_distributions()
+    local = {"gaitsim", "replay", "conftest", "gait_examples"}
+    missing = [
+        module
+        for module in sorted(_imported_top_level("tests") - local)
+        if module not in sys.stdlib_module_names
+        and not {_name(d) for d in providers.get(module, [module])} & declared
+    ]
+    assert not missing, f"imported by the tests but not in the test extra: {missing}"
+
+
 def test_metadata_has_ranges_and_constraints_pin_them():
     pins = {}
     for line in (REPO / "constraints.txt").read_text().splitlines():
