@@ -26,6 +26,13 @@ MATLAB v4/v5/v7 files read with `scipy.io.loadmat`; v7.3 (HDF5) files are reject
 Only real numeric vectors and the two char variables are read; cells, structs, objects, sparse,
 logical and complex variables are rejected, so nothing beyond plain numbers is ever decoded.
 
+Hybrid events (what happens between two steps, or at an impact): pass ``events`` as
+``"KIND:T[:SITE,...]"`` strings (CLI ``--event``; in a ``.mat`` file a char variable ``events``,
+specs separated by ``;``) and gaitsim computes their data (`gaitsim.hybrid`): an
+``impulsive_reset`` to the relabelled next-step start, a passive rigid ``impact``, a
+``takeoff``. A cyclic import whose velocity jumps into the next step with no event declared at
+its end is refused, naming the jump and the flag to add.
+
 Size: CSV and MAT share the column resolution, the unit and stance handling and the
 derivative rules; the MAT reader adds a structural pre-check of the v5 tags (scipy's reader
 can crash on corrupt tags), which is most of the length.
@@ -47,6 +54,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from gaitsim import hybrid
 from gaitsim.errors import TrajectoryError
 from gaitsim.trajectory import Cyclic, Event, GaitTrajectory, Phase, Provenance
 from gaitsim.trajectory_checks import describe_exception, load_biped
@@ -85,7 +93,7 @@ def from_columns(
     units: str,
     stance: str | None = None,
     phases: Sequence[Phase] | None = None,
-    events: Sequence[Event] = (),
+    events: Sequence[Event | hybrid.EventSpec | str] = (),
     cyclic: Cyclic | None = None,
     source: str = "columns",
     generator: str = "from_columns",
@@ -99,7 +107,8 @@ def from_columns(
         units: ``"rad"`` or ``"deg"`` for angles and their rates.
         stance: ``"left"`` or ``"right"``; required with paper coordinates.
         phases: the phase schedule; None gives one single-support phase on the stance foot.
-        events: events in time order.
+        events: `Event` objects, and events for gaitsim to compute: `hybrid.EventSpec` or
+            ``"KIND:T[:SITE,...]"`` strings (`gaitsim.hybrid`).
         cyclic: step relabelling, or None.
         source: what the columns came from, recorded in the provenance.
         generator: provenance generator name.
@@ -154,7 +163,7 @@ def _build(
     units: str | None,
     stance: str | None,
     phases: Sequence[Phase] | None,
-    events: Sequence[Event],
+    events: Sequence[Event | hybrid.EventSpec | str],
     cyclic: Cyclic | None,
     source: str,
     generator: str,
@@ -315,7 +324,17 @@ def _build(
         record["phases"] = f"default: one single_support phase on the {side} foot"
     else:
         record["phases"] = "declared"
-    return GaitTrajectory.from_biped(
+    given = [e for e in events if isinstance(e, Event)]
+    specs = [
+        e if isinstance(e, hybrid.EventSpec) else hybrid.parse_event(e)
+        for e in events
+        if not isinstance(e, Event)
+    ]
+    if specs:
+        record["events"] = [
+            f"{e.kind}:{e.t:g}" + (f":{','.join(e.contacts)}" if e.contacts else "") for e in specs
+        ]
+    traj = GaitTrajectory.from_biped(
         biped,
         t=t,
         qpos=qpos,
@@ -323,10 +342,13 @@ def _build(
         qacc=qacc,
         ctrl=ctrl,
         phases=tuple(phases),
-        events=tuple(events),
+        events=tuple(given),
         cyclic=cyclic,
         provenance=Provenance(generator=generator, parameters=record),
     )
+    traj = hybrid.with_events(traj, specs)
+    hybrid.check_continuity(traj)
+    return traj
 
 
 # --- CSV ----------------------------------------------------------------------------------------
@@ -414,13 +436,14 @@ def _import_file(
     units: str | None,
     stance: str | None,
     phases: Sequence[Phase] | None,
-    events: Sequence[Event],
+    events: Sequence[Event | hybrid.EventSpec | str],
     cyclic: Cyclic | None,
 ) -> GaitTrajectory:
     """Reads a file with ``read`` and builds its trajectory; errors read ``"<path>: <reason>"``."""
     path = Path(path)
     try:
         arrays, declared, locate = read(path)
+        in_file = [e for e in re.split(r"[;\n]", declared.get("events", "")) if e.strip()]
         return _build(
             arrays,
             label=label,
@@ -430,7 +453,7 @@ def _import_file(
             units=_declared("units", units, declared.get("units"), where[0]),
             stance=_declared("stance", stance, declared.get("stance"), where[1]),
             phases=phases,
-            events=events,
+            events=[*events, *in_file],
             cyclic=cyclic,
             source=path.name,
             generator=generator,
@@ -448,7 +471,7 @@ def import_csv(
     units: str | None = None,
     stance: str | None = None,
     phases: Sequence[Phase] | None = None,
-    events: Sequence[Event] = (),
+    events: Sequence[Event | hybrid.EventSpec | str] = (),
     cyclic: Cyclic | None = None,
 ) -> GaitTrajectory:
     """Imports a CSV file (format in the module docstring).
@@ -460,7 +483,8 @@ def import_csv(
         units: ``"rad"`` or ``"deg"``; None reads the file's ``# units:`` line.
         stance: ``"left"`` or ``"right"``; None reads the file's ``# stance:`` line.
         phases: the phase schedule; None gives one single-support phase on the stance foot.
-        events: events in time order.
+        events: `Event` objects, and events for gaitsim to compute: `hybrid.EventSpec` or
+            ``"KIND:T[:SITE,...]"`` strings (`gaitsim.hybrid`).
         cyclic: step relabelling, or None.
 
     Returns:
@@ -679,13 +703,14 @@ def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
             )
         kind = value.dtype.kind
         if kind == "U":
-            if name not in ("units", "stance"):
+            if name not in ("units", "stance", "events"):
                 raise TrajectoryError(
-                    f"variable {name!r} is text; only 'units' and 'stance' may be text"
+                    f"variable {name!r} is text; only 'units', 'stance' and 'events' may be text"
                 )
             if value.size != 1:
                 raise TrajectoryError(f"variable {name!r} must be one string, got {value.size}")
-            declared[name] = str(value.reshape(-1)[0]).strip().lower()
+            text = str(value.reshape(-1)[0]).strip()
+            declared[name] = text if name == "events" else text.lower()
             continue
         if kind in "OV":
             what = "a struct" if value.dtype.names else "a cell array or object"
@@ -712,7 +737,7 @@ def import_mat(
     units: str | None = None,
     stance: str | None = None,
     phases: Sequence[Phase] | None = None,
-    events: Sequence[Event] = (),
+    events: Sequence[Event | hybrid.EventSpec | str] = (),
     cyclic: Cyclic | None = None,
 ) -> GaitTrajectory:
     """Imports a MATLAB v4-v7 ``.mat`` file (format in the module docstring).
@@ -724,7 +749,8 @@ def import_mat(
         units: ``"rad"`` or ``"deg"``; None reads the file's ``units`` variable.
         stance: ``"left"`` or ``"right"``; None reads the file's ``stance`` variable.
         phases: the phase schedule; None gives one single-support phase on the stance foot.
-        events: events in time order.
+        events: `Event` objects, and events for gaitsim to compute: `hybrid.EventSpec` or
+            ``"KIND:T[:SITE,...]"`` strings (`gaitsim.hybrid`).
         cyclic: step relabelling, or None.
 
     Returns:

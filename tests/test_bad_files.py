@@ -190,7 +190,9 @@ EXPECTED = {
         "only real numeric vectors are read: save each coordinate as its own numeric variable"
     ),
     "mat_text.mat": re.compile("is not a MATLAB \\.mat file \\(\\w+: .+\\)"),
-    "mat_text_variable.mat": "variable 'author' is text; only 'units' and 'stance' may be text",
+    "mat_text_variable.mat": (
+        "variable 'author' is text; only 'units', 'stance' and 'events' may be text"
+    ),
     "mat_truncated.mat": (
         "is a corrupt MATLAB .mat file: the element at byte 568 declares 104 bytes, 96 remain"
     ),

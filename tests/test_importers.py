@@ -136,6 +136,8 @@ def test_mat_variables(tmp_path):
         model="kaddar9",
         variant={"arms": "passive", "k": "4.8"},
         phases=kaddar.phases,
+        # the synthetic motion's velocity jumps into the next step: an impact must be declared
+        events=["impact:0.6:left_heel,left_toe,right_heel"],
         cyclic=Cyclic(advance_x=0.5),
     )
     assert dict(traj.variant) == {"arms": "passive", "k": 4.8}
@@ -207,6 +209,8 @@ def test_cli_import_then_inspect(tmp_path, capsys):
             "single_support:0.15:0.6:left_heel,left_toe",
             "--advance-x",
             "0.5",
+            "--event",
+            "impact:0.6:left_heel,left_toe,right_heel",
             "-o",
             str(out_path),
         ],
@@ -228,7 +232,7 @@ def test_cli_import_then_inspect(tmp_path, capsys):
         "double_support  [0, 0.15] s  left_heel, right_toe",
         "single_support  [0.15, 0.6] s  left_heel, left_toe",
         "mirror left/right, advance_x 0.5 m per step",
-        f"import_csv (gaitsim {gaitsim.__version__})",
+        f"import_csv (gaitsim {gaitsim.__version__}, MuJoCo",
         '"units": "deg"',
         "finite differences",
     ]:

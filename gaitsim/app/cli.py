@@ -151,7 +151,7 @@ def _parse_phase(item: str) -> Any:
 
 
 def _cmd_import(args: argparse.Namespace, out) -> int:
-    from gaitsim import importers
+    from gaitsim import hybrid, importers
     from gaitsim.trajectory import Cyclic
 
     phases = [_parse_phase(p) for p in args.phase] or None
@@ -162,6 +162,7 @@ def _cmd_import(args: argparse.Namespace, out) -> int:
         units=args.units,
         stance=args.stance,
         phases=phases,
+        events=[hybrid.parse_event(e) for e in args.event],
         cyclic=None if args.advance_x is None else Cyclic(advance_x=args.advance_x),
     )
     path = traj.save(args.output)
@@ -274,6 +275,15 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--advance-x", type=float, metavar="M", help="chain steps: mirror and advance rootx by M"
+    )
+    p.add_argument(
+        "--event",
+        action="append",
+        default=[],
+        metavar="KIND:T[:SITE,...]",
+        help="a hybrid event gaitsim computes, repeatable: impulsive_reset (to the relabelled"
+        " next-step start; sites LANDING,HIND), impact (passive, rigid; the sites held after it)"
+        " or takeoff (the sites that leave)",
     )
     p.add_argument("-o", "--output", required=True, help="trajectory file to write (.npz)")
     p.set_defaults(func=_cmd_import)
