@@ -1,0 +1,356 @@
+"""Whole-body inverse dynamics as a QP over MuJoCo's model and state (``controller="wbc"``).
+
+At every control step one quadratic programme is solved over the joint accelerations q̈ (nv)
+and the ground reactions f of the held contact points (2 per point: world x, z; the reaction
+on the foot), the actuator controls u being linear in them:
+
+* equations of motion, split by rows: the unactuated rows (floating base, passive joints)
+  ``M_U q̈ + h_U = J_Uᵀ f`` are equalities; the actuated rows give
+  ``u = B_A⁻¹ (M_A q̈ + h_A − J_Aᵀ f)`` (h = bias − passive forces, B = actuation matrix);
+* held contacts with contact stabilisation against the soft floor's sinkage and slip:
+  ``J q̈ + J̇ q̇ = −K_p (p − p_anchor) − K_d J q̇``, the anchor being where the point was when
+  the controller first held it;
+* inequalities: friction cones ``|f_x| ≤ μ f_z``, ``f_z ≥ f_min`` and the actuators'
+  ``ctrlrange``;
+* objective: weighted tracking of the desired accelerations of every actuated joint and of the
+  floating base (hip x, z and trunk pitch, each ``q̈_ref + K_d ė + K_p e``), plus small
+  regularisation of the controls and the forces.
+
+Solved with DAQP (a dual active-set QP solver, a wheel) through its direct API: measured
+34 µs per solve against 133 µs through `qpsolvers` for this problem size (19 variables, 39
+constraints) on the development machine. If the programme is infeasible (a plan that needs more
+torque than the actuators have), it is solved again without the torque bounds and the controls
+are clipped; each such step is counted in `WholeBodyQP.infeasible_steps`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from ctypes import c_int
+
+import daqp
+import mujoco
+import numpy as np
+
+from gaitsim import dynamics
+from gaitsim.models import Biped
+from replay.controller import Gains, ctrl_bounds, default_gains
+
+__all__ = ["WbcWeights", "WholeBodyQP", "default_weights"]
+
+_EQUALITY = 5  # DAQP sense flags: ACTIVE | IMMUTABLE
+_FREE = 1e30  # DAQP's infinite bound
+_BASE = ("rootx", "rootz", "rooty")
+_RANK_TOL = 1e-9  # relative singular value below which a contact row is dependent
+
+
+@dataclasses.dataclass(frozen=True)
+class WbcWeights:
+    """Weights and gains of the whole-body QP.
+
+    Attributes:
+        joints: weight of the actuated joints' acceleration tracking, (rad/s^2)^-2.
+        base: weight of the hip position tracking (rootx, rootz), (m/s^2)^-2.
+        trunk: weight of the trunk pitch tracking (rooty), (rad/s^2)^-2.
+        ctrl: regularisation of the actuator controls, (N*m)^-2.
+        force: regularisation of the contact forces, N^-2.
+        contact_kp: contact position stabilisation gain, 1/s^2.
+        contact_kd: contact velocity stabilisation gain, 1/s.
+        f_min: least normal force of a held contact point, N.
+        hold: weight of the held points' stabilised accelerations in `SoftWholeBody`'s
+            objective, (m/s^2)^-2 (the rigid QP holds them as equalities).
+    """
+
+    joints: float = 1.0
+    base: float = 10.0
+    trunk: float = 10.0
+    ctrl: float = 1e-6
+    force: float = 1e-8
+    contact_kp: float = 100.0
+    contact_kd: float = 20.0
+    f_min: float = 1.0
+    hold: float = 0.0
+
+
+def default_weights() -> WbcWeights:
+    """Returns the documented default weights (see `WbcWeights`)."""
+    return WbcWeights()
+
+
+class ContactAnchors:
+    """Held contact points, their anchors and their stabilised accelerations.
+
+    A point's anchor is where it was when it was first held (the soft floor's sinkage
+    included); it is forgotten when the point is no longer held. The desired acceleration of a
+    held point is ``−K_p (p − p_anchor) − K_d v`` (world x, z).
+    """
+
+    def __init__(self, biped: Biped, weights: WbcWeights):
+        self.biped = biped
+        self.weights = weights
+        self._jac = np.zeros((3, biped.nv))
+        self._jdot = np.zeros((3, biped.nv))
+        self.anchor: dict[str, np.ndarray] = {}
+
+    def rows(
+        self, data: mujoco.MjData, contacts: tuple[str, ...]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """J (2k, nv), J̇q̇ (2k,) and the desired accelerations (2k,) of the held points."""
+        m, w = self.biped.model, self.weights
+        k = len(contacts)
+        jac, jdq, acc = np.zeros((2 * k, self.biped.nv)), np.zeros(2 * k), np.zeros(2 * k)
+        for key in [s for s in self.anchor if s not in contacts]:
+            del self.anchor[key]
+        for i, site in enumerate(contacts):
+            sid = m.site(site).id
+            pos = data.site_xpos[sid][[0, 2]]
+            anchor = self.anchor.setdefault(site, pos.copy())
+            mujoco.mj_jacSite(m, data, self._jac, None, sid)
+            mujoco.mj_jacDot(m, data, self._jdot, None, data.site_xpos[sid], m.site_bodyid[sid])
+            rows = self._jac[[0, 2]]
+            jac[2 * i : 2 * i + 2] = rows
+            jdq[2 * i : 2 * i + 2] = self._jdot[[0, 2]] @ data.qvel
+            acc[2 * i : 2 * i + 2] = -w.contact_kp * (pos - anchor) - w.contact_kd * (
+                rows @ data.qvel
+            )
+        return jac, jdq, acc
+
+
+class WholeBodyQP:
+    """The whole-body QP controller of one biped; see the module docstring."""
+
+    def __init__(
+        self,
+        biped: Biped,
+        gains: Gains | None = None,
+        weights: WbcWeights | None = None,
+        *,
+        mu: float | None = None,
+    ):
+        self.biped = biped
+        self.gains = gains or default_gains()
+        self.weights = weights or default_weights()
+        self.mu = dynamics.floor_friction(biped) if mu is None else float(mu)
+        self.act = np.asarray(biped.actuated_dofs)
+        self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
+        self.base = np.array([biped.joint_index(j) for j in _BASE])
+        gear = np.asarray(biped.actuation_matrix)[self.act, np.arange(biped.nu)]
+        self.inv_gear = 1.0 / gear
+        self.lo, self.hi = ctrl_bounds(biped)
+        self._m = np.zeros((biped.nv, biped.nv))
+        self.anchors = ContactAnchors(biped, self.weights)
+        self.clipped_steps = 0
+        self.infeasible_steps = 0
+        self.calls = 0
+        self.last: dict[str, np.ndarray] = {}
+
+    def __call__(
+        self,
+        data: mujoco.MjData,
+        qpos_ref: np.ndarray,
+        qvel_ref: np.ndarray,
+        qacc_ref: np.ndarray,
+        contacts: tuple[str, ...],
+    ) -> np.ndarray:
+        """Returns the actuator controls (nu,) at the state in ``data``.
+
+        ``data`` must hold the position and velocity stages (`mujoco.mj_step1` or
+        `mujoco.mj_forward`); ``contacts`` are the contact sites the phase holds. The solution
+        (qacc, forces by site, controls, solver status) is kept in `last`.
+        """
+        b, g, w = self.biped, self.gains, self.weights
+        nv, nu, k = b.nv, b.nu, len(contacts)
+        n = nv + 2 * k
+        mujoco.mj_fullM(b.model, data, self._m)
+        h = np.asarray(data.qfrc_bias) - np.asarray(data.qfrc_passive)
+        jac, jdq, acc = self.anchors.rows(data, tuple(contacts))
+        # controls as a linear map of x = [qacc, f]: u = T x + t0
+        T = np.zeros((nu, n))
+        T[:, :nv] = self._m[self.act] * self.inv_gear[:, None]
+        T[:, nv:] = -jac[:, self.act].T * self.inv_gear[:, None]
+        t0 = h[self.act] * self.inv_gear
+        # objective 1/2 x'Hx + f'x
+        desired = qacc_ref + g.kd * (qvel_ref - data.qvel) + g.kp * (qpos_ref - data.qpos)
+        weight = np.zeros(nv)
+        weight[self.act] = w.joints
+        weight[self.base[:2]] = w.base
+        weight[self.base[2]] = w.trunk
+        H = np.zeros((n, n))
+        H[:nv, :nv] = np.diag(weight)
+        H[nv:, nv:] += w.force * np.eye(2 * k)
+        H += w.ctrl * T.T @ T
+        lin = np.zeros(n)
+        lin[:nv] = -weight * desired
+        lin += w.ctrl * T.T @ t0
+        H[np.diag_indices(n)] += 1e-10  # strictly convex also where a weight is zero
+        # equalities: unactuated rows of the equations of motion, held contacts
+        a_eq = [np.hstack([self._m[self.unact], -jac[:, self.unact].T])]
+        b_eq = [-h[self.unact]]
+        if k:  # independent rows only: two points of one rigid foot give 3 of their 4 rows
+            u_svd, sv, _ = np.linalg.svd(jac, full_matrices=False)
+            basis = u_svd[:, sv > _RANK_TOL * sv[0]].T
+            a_eq.append(np.hstack([basis @ jac, np.zeros((basis.shape[0], 2 * k))]))
+            b_eq.append(basis @ (acc - jdq))
+        # inequalities: cones and f_min per point, then the controls' bounds
+        a_in, up, low = [], [], []
+        for i in range(k):
+            row = np.zeros((3, n))
+            row[0, nv + 2 * i], row[0, nv + 2 * i + 1] = 1.0, -self.mu  # f_x - mu f_z <= 0
+            row[1, nv + 2 * i], row[1, nv + 2 * i + 1] = -1.0, -self.mu  # -f_x - mu f_z <= 0
+            row[2, nv + 2 * i + 1] = 1.0  # f_z >= f_min
+            a_in.append(row)
+            up += [0.0, 0.0, _FREE]
+            low += [-_FREE, -_FREE, w.f_min]
+        limited = np.isfinite(self.lo) | np.isfinite(self.hi)
+        a_lim = T[limited]
+        lim_lo = np.where(np.isfinite(self.lo), self.lo, -_FREE)[limited] - t0[limited]
+        lim_hi = np.where(np.isfinite(self.hi), self.hi, _FREE)[limited] - t0[limited]
+        x, status = self._solve(H, lin, a_eq, b_eq, a_in, up, low, a_lim, lim_lo, lim_hi)
+        ctrl = T @ x + t0
+        clipped = np.clip(ctrl, self.lo, self.hi)
+        self.clipped_steps += bool(np.any(clipped != ctrl))
+        self.calls += 1
+        self.last = {
+            "qacc": x[:nv],
+            "forces": {s: x[nv + 2 * i : nv + 2 * i + 2] for i, s in enumerate(contacts)},
+            "ctrl": ctrl,
+            "status": status,
+        }
+        return clipped
+
+    def _solve(self, H, lin, a_eq, b_eq, a_in, up, low, a_lim, lim_lo, lim_hi):
+        """Solves the QP with DAQP; without the torque bounds if it is infeasible with them."""
+        eq = np.vstack(a_eq)
+        beq = np.concatenate(b_eq)
+        blocks = [eq, *a_in]
+        upper = [beq, np.asarray(up, float)]
+        lower = [beq, np.asarray(low, float)]
+        sense = [np.full(eq.shape[0], _EQUALITY), np.zeros(len(up))]
+        for with_limits in (True, False):
+            rows = blocks + ([a_lim] if with_limits else [])
+            u = upper + ([lim_hi] if with_limits else [])
+            lo = lower + ([lim_lo] if with_limits else [])
+            s = sense + ([np.zeros(a_lim.shape[0])] if with_limits else [])
+            x, _, flag, _ = daqp.solve(
+                np.ascontiguousarray(H),
+                np.ascontiguousarray(lin),
+                np.ascontiguousarray(np.vstack(rows)),
+                np.ascontiguousarray(np.concatenate(u)),
+                np.ascontiguousarray(np.concatenate(lo)),
+                np.ascontiguousarray(np.concatenate(s).astype(c_int)),
+            )
+            if flag == 1:
+                return np.asarray(x), "optimal" if with_limits else "torque-limits-relaxed"
+            if with_limits:
+                self.infeasible_steps += 1
+        return np.asarray(x), f"infeasible ({flag})"
+
+
+class SoftWholeBody:
+    """Whole-body tracking through MuJoCo's own soft contacts (``controller="wbc-soft"``).
+
+    The rigid QP of `WholeBodyQP` plans reactions that MuJoCo's soft contacts only give with
+    sub-millimetre penetrations and slip nothing feeds back (measured: the kaddar9 active-arm
+    optimum at 1 m/s, which computed torque through `mujoco.mj_inverse` holds for 10 steps,
+    misses a toe impact at step 3 under the rigid QP even with pure joint tracking). Here the
+    contact forces are MuJoCo's: the unknowns are the joint accelerations q̈ alone, and the
+    unactuated rows of MuJoCo's inverse dynamics ``qfrc_inverse(q̈)`` (floating base, passive
+    joints; soft contacts and friction cones included, as MuJoCo models them) must vanish.
+    One Gauss-Newton step of
+
+        min  Σ_i w_i (q̈_i − q̈des_i)²   s.t.  qfrc_inverse_U(q̈) = 0,  lo ≤ u(q̈) ≤ hi
+
+    linearised at q̈des (``G = ∂qfrc_inverse/∂q̈`` by finite differences in MuJoCo) gives the
+    actuated accelerations, which trade joint tracking against floating-base tracking (hip x, z,
+    trunk pitch); `replay.soft_contact.SoftContactComputedTorque` then solves the unactuated
+    rows exactly for them, so that the simulation realises the plan.
+    """
+
+    def __init__(
+        self,
+        biped: Biped,
+        gains: Gains | None = None,
+        weights: WbcWeights | None = None,
+    ):
+        from replay.soft_contact import SoftContactComputedTorque
+
+        self.biped = biped
+        self.gains = gains or default_gains()
+        self.weights = weights or default_weights()
+        self.act = np.asarray(biped.actuated_dofs)
+        self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
+        self.base = np.array([biped.joint_index(j) for j in _BASE])
+        gear = np.asarray(biped.actuation_matrix)[self.act, np.arange(biped.nu)]
+        self.inv_gear = 1.0 / gear
+        self.lo, self.hi = ctrl_bounds(biped)
+        self._exact = SoftContactComputedTorque(biped, self.gains)
+        self.anchors = ContactAnchors(biped, self.weights)
+        self.calls = 0
+        self.infeasible_steps = 0
+
+    @property
+    def clipped_steps(self) -> int:
+        """Controller calls whose controls were clipped to ``ctrlrange``."""
+        return self._exact.clipped_steps
+
+    def _qfrc(self, data: mujoco.MjData, qacc: np.ndarray) -> np.ndarray:
+        data.qacc[:] = qacc
+        mujoco.mj_inverseSkip(self.biped.model, data, mujoco.mjtStage.mjSTAGE_VEL, 1)
+        return np.array(data.qfrc_inverse)
+
+    def __call__(
+        self,
+        data: mujoco.MjData,
+        qpos_ref: np.ndarray,
+        qvel_ref: np.ndarray,
+        qacc_ref: np.ndarray,
+        contacts: tuple[str, ...] = (),
+    ) -> np.ndarray:
+        """Returns the actuator controls (nu,) at the state in ``data`` (position, velocity)."""
+        g, w, nv = self.gains, self.weights, self.biped.nv
+        des = qacc_ref + g.kd * (qvel_ref - data.qvel) + g.kp * (qpos_ref - data.qpos)
+        weight = np.zeros(nv)
+        weight[self.act] = w.joints
+        weight[self.base[:2]] = w.base
+        weight[self.base[2]] = w.trunk
+        r0 = self._qfrc(data, des)
+        G = np.empty((nv, nv))
+        for j in range(nv):
+            probe = des.copy()
+            probe[j] += 1e-3  # rad/s^2: the soft contacts are smooth on this scale
+            G[:, j] = (self._qfrc(data, probe) - r0) / 1e-3
+        # the step d from des: min d'Wd + hold |J (des + d) + J̇q̇ - a_hold|^2 (+ regularisation)
+        # s.t. r0_U + G_U d = 0 and bounds on u
+        H = np.diag(weight + 1e-9)  # strictly convex where a weight is zero
+        lin = np.zeros(nv)
+        if contacts and w.hold > 0:
+            jac, jdq, acc = self.anchors.rows(data, tuple(contacts))
+            miss = jac @ des + jdq - acc
+            H += w.hold * jac.T @ jac
+            lin += w.hold * jac.T @ miss
+        rows = [G[self.unact]]
+        upper, lower = [-r0[self.unact]], [-r0[self.unact]]
+        sense = [np.full(self.unact.size, _EQUALITY)]
+        t_mat = G[self.act] * self.inv_gear[:, None]
+        t0 = r0[self.act] * self.inv_gear
+        limited = np.isfinite(self.lo) | np.isfinite(self.hi)
+        if np.any(limited):
+            rows.append(t_mat[limited])
+            upper.append(np.where(np.isfinite(self.hi), self.hi, _FREE)[limited] - t0[limited])
+            lower.append(np.where(np.isfinite(self.lo), self.lo, -_FREE)[limited] - t0[limited])
+            sense.append(np.zeros(int(limited.sum())))
+        d, _, flag, _ = daqp.solve(
+            H,
+            lin,
+            np.ascontiguousarray(np.vstack(rows)),
+            np.concatenate(upper),
+            np.concatenate(lower),
+            np.concatenate(sense).astype(c_int),
+        )
+        if flag != 1:  # no step within the torque bounds: track the joints as computed torque
+            self.infeasible_steps += 1
+            d = np.zeros(nv)
+        plan = des + np.asarray(d)
+        self.calls += 1
+        # the exact soft-contact solve for the planned actuated accelerations
+        return self._exact(data, np.array(data.qpos), np.array(data.qvel), plan)

@@ -1,0 +1,143 @@
+"""The whole-body QP controller (`replay.wbc.WholeBodyQP`) against the equations of motion."""
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from gaitsim import dynamics, models
+from replay.controller import ComputedTorque, ctrl_bounds
+from replay.wbc import WholeBodyQP, default_weights
+
+CASES = [
+    ("aoustin7", {"params_set": "winter"}, ("left_tip",)),
+    ("kaddar9", {"arms": "active"}, ("left_heel", "left_toe")),
+    ("kaddar9", {"arms": "bound"}, ("left_heel", "left_toe", "right_toe")),
+    ("kaddar9", {"arms": "passive", "k": 4.8}, ("left_heel", "right_heel", "right_toe")),
+]
+
+
+def _state(biped, seed):
+    """The home pose, a little disturbed, at small random velocities (position + velocity
+    stages computed), and a reference near it."""
+    rng = np.random.default_rng(seed)
+    data = biped.make_data()
+    data.qpos[:] = biped.model.key("home").qpos
+    data.qpos[biped.actuated_dofs] += rng.normal(0, 0.02, biped.nu)
+    data.qvel[:] = rng.normal(0, 0.05, biped.nv)
+    mujoco.mj_forward(biped.model, data)
+    qpos_ref = np.array(data.qpos) + rng.normal(0, 0.01, biped.nq)
+    return data, qpos_ref, rng.normal(0, 0.05, biped.nv), rng.normal(0, 0.5, biped.nv)
+
+
+@pytest.mark.parametrize(("name", "variant", "held"), CASES, ids=lambda c: str(c))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_qp_solution_satisfies_the_equations_of_motion_and_the_cones(name, variant, held, seed):
+    biped = models.load_model(name, **variant)
+    data, qr, vr, ar = _state(biped, seed)
+    wbc = WholeBodyQP(biped)
+    ctrl = wbc(data, qr, vr, ar, held)
+    sol = wbc.last
+    assert sol["status"] == "optimal"
+    m = dynamics.mass_matrix(biped, data)
+    h = dynamics.bias_force(biped, data)
+    jac = dynamics.contact_jacobian(biped, data, held)
+    f = np.concatenate([sol["forces"][s] for s in held])
+    B = biped.actuation_matrix
+    residual = m @ sol["qacc"] + h - B @ sol["ctrl"] - jac.T @ f
+    assert np.max(np.abs(residual)) < 1e-8
+    for s in held:  # cones and the least normal force, to the solver's tolerance
+        fx, fz = sol["forces"][s]
+        assert fz >= wbc.weights.f_min - 1e-8
+        assert abs(fx) <= wbc.mu * fz + 1e-8
+    # held contacts follow their stabilised acceleration (here: anchors at the current point)
+    # in the range of J: two points of one rigid foot cannot follow a centripetal mismatch
+    jdq = dynamics.contact_jacobian_dot_qvel(biped, data, held)
+    want = -wbc.weights.contact_kd * (jac @ data.qvel)
+    miss = jac @ sol["qacc"] + jdq - want
+    u, sv, _ = np.linalg.svd(jac, full_matrices=False)
+    span = u[:, sv > 1e-9 * sv[0]]
+    assert np.max(np.abs(span.T @ miss)) < 1e-8
+    assert np.max(np.abs(miss)) < 1e-2  # m/s^2: what the rigid-foot projection leaves
+    lo, hi = ctrl_bounds(biped)
+    assert np.all(ctrl >= lo - 1e-12) and np.all(ctrl <= hi + 1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_without_base_weights_and_active_inequalities_it_is_the_computed_torque(seed):
+    """Point-foot single support: the actuated joints' law fixes q̈ and the contact force."""
+    biped = models.load_model("aoustin7", params_set="winter")
+    data, qr, vr, ar = _state(biped, seed)
+    weights = dataclasses.replace(
+        default_weights(),
+        base=0.0,
+        trunk=0.0,
+        ctrl=0.0,
+        force=0.0,
+        contact_kp=0.0,
+        contact_kd=0.0,
+        f_min=0.0,
+    )
+    wbc = WholeBodyQP(biped, weights=weights)
+    ctrl = wbc(data, qr, vr, ar, ("left_tip",))
+    reference, _ = ComputedTorque(biped)(data, qr, vr, ar, ("left_tip",))
+    fz = wbc.last["forces"]["left_tip"][1]
+    assert fz > 1.0  # the cone and unilateral rows are inactive
+    assert np.allclose(ctrl, reference, rtol=1e-7, atol=1e-7)
+
+
+def test_an_impossible_plan_relaxes_the_torque_bounds_and_is_counted():
+    """A least normal force only strong actuators could press: solved without the bounds."""
+    biped = models.load_model("kaddar9", arms="active")
+    biped.model.actuator_ctrllimited[:] = 1
+    biped.model.actuator_ctrlrange[:] = [-0.01, 0.01]  # N*m
+    data, qr, vr, ar = _state(biped, 0)
+    wbc = WholeBodyQP(biped, weights=dataclasses.replace(default_weights(), f_min=1e4))
+    ctrl = wbc(data, qr, vr, ar, ("left_heel", "left_toe"))
+    assert wbc.infeasible_steps == 1 and wbc.last["status"] == "torque-limits-relaxed"
+    assert np.max(np.abs(wbc.last["ctrl"])) > 0.01
+    assert np.all(np.abs(ctrl) <= 0.01) and wbc.clipped_steps == 1
+
+
+@pytest.mark.parametrize(("name", "variant", "held"), CASES[1:], ids=lambda c: str(c))
+def test_soft_whole_body_without_base_weights_is_the_soft_contact_computed_torque(
+    name, variant, held
+):
+    """No floating-base weight: the plan keeps the joints' law, realised through mj_inverse."""
+    from replay.soft_contact import SoftContactComputedTorque
+    from replay.wbc import SoftWholeBody
+
+    biped = models.load_model(name, **variant)
+    data, qr, vr, ar = _state(biped, 3)
+    data.qpos[biped.joint_index("rootz")] -= 0.002  # 2 mm into the soft floor: loaded contacts
+    mujoco.mj_forward(biped.model, data)
+    weights = dataclasses.replace(default_weights(), base=0.0, trunk=0.0)
+    ctrl = SoftWholeBody(biped, weights=weights)(data, qr, vr, ar, held)
+    reference = SoftContactComputedTorque(biped)(data, qr, vr, ar)
+    assert np.allclose(ctrl, reference, rtol=1e-6, atol=1e-6)
+
+
+def test_soft_whole_body_trades_joint_tracking_for_the_floating_base():
+    """With base weights the planned hip acceleration moves toward its PD target."""
+    from replay.wbc import SoftWholeBody
+
+    biped = models.load_model("kaddar9", arms="bound")
+    data, qr, vr, ar = _state(biped, 4)
+    data.qpos[biped.joint_index("rootz")] -= 0.002
+    mujoco.mj_forward(biped.model, data)
+    qr = np.array(qr)
+    qr[biped.joint_index("rootz")] = data.qpos[biped.joint_index("rootz")] + 0.01  # hip 1 cm low
+    z = biped.joint_index("rootz")
+
+    def hip_acc(weights):
+        d = mujoco.MjData(biped.model)
+        d.qpos[:], d.qvel[:] = data.qpos, data.qvel
+        mujoco.mj_forward(biped.model, d)
+        d.ctrl[:] = SoftWholeBody(biped, weights=weights)(d, qr, vr, ar, ("left_heel", "left_toe"))
+        mujoco.mj_forward(biped.model, d)
+        return d.qacc[z]
+
+    plain = hip_acc(dataclasses.replace(default_weights(), base=0.0, trunk=0.0))
+    tracked = hip_acc(dataclasses.replace(default_weights(), base=10.0, trunk=10.0))
+    assert tracked > plain  # the hip is pushed up toward its reference
