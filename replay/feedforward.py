@@ -51,3 +51,7 @@ class FeedforwardPD:
         if np.any(out != ctrl):
             self.clipped_steps += 1
         return out
+
+    def torques(self, model: mujoco.MjModel, data: mujoco.MjData, reference, phase) -> np.ndarray:
+        """`replay.control.Controller`: the clipped torques at the state in ``data``."""
+        return self(data, reference.qpos, reference.qvel, reference.ctrl)

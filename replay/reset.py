@@ -16,7 +16,14 @@ from gaitsim import dynamics, impulsive, jsonio
 from gaitsim.errors import GaitsimError
 from gaitsim.models import Biped
 
-__all__ = ["ResetRecord", "apply_impact", "apply_reset", "target_velocity"]
+__all__ = [
+    "ResetRecord",
+    "apply_impact",
+    "apply_reset",
+    "ideal_reset",
+    "solve_reset",
+    "target_velocity",
+]
 
 _SUBSTEPS = 20  # MuJoCo steps per torque pulse
 
@@ -187,6 +194,84 @@ def apply_reset(
         hind=hind,
         landing=landing,
     )
+
+
+def ideal_reset(
+    biped: Biped,
+    data: mujoco.MjData,
+    *,
+    step: int,
+    reference_time: float,
+    event_data: dict,
+    hind: str,
+    landing: str,
+) -> ResetRecord:
+    """The ``ideal`` reset without its impulse solve: writes the target velocity into ``data``.
+
+    The velocity after an ideal reset is the target (`target_velocity`), whatever impulses
+    realise it, so the stepping loop needs no solve; the returned record holds no impulses yet
+    (W is NaN) until `solve_reset` computes them, after the run. `apply_reset` with
+    ``mode="ideal"`` gives the same state and, with `solve_reset`, the same record.
+    """
+    qvel_before = np.array(data.qvel)
+    target = target_velocity(biped, data, np.asarray(event_data["qvel_a"], float), landing)
+    data.qvel[:] = target
+    mujoco.mj_forward(biped.model, data)
+    dofs = biped.actuated_dofs
+    zeros = np.zeros(biped.nu)
+    return ResetRecord(
+        step=step,
+        time=float(data.time),
+        reference_time=float(reference_time),
+        mode="ideal",
+        qvel_before=qvel_before,
+        qvel_target=target,
+        qvel_after=np.array(data.qvel),
+        qpos_after=np.array(data.qpos),
+        I_minus=zeros,
+        I_plus=zeros,
+        I_minus_ref=np.asarray(event_data.get("I_minus", zeros)),
+        I_plus_ref=np.asarray(event_data.get("I_plus", zeros)),
+        ground_impulses={},
+        W=float("nan"),
+        velocity_error=float(np.max(np.abs(np.array(data.qvel)[dofs] - target[dofs]))),
+        peak_torque=0.0,
+        feasible=True,
+        hind=hind,
+        landing=landing,
+    )
+
+
+def solve_reset(biped: Biped, record: ResetRecord, *, mu: float | None, starts: int = 2):
+    """The record of an `ideal_reset` with the impulses of least work solved (after the run).
+
+    The solve is `gaitsim.impulsive.solve_double_support` at the record's configuration, from its
+    measured velocity to its target, as `apply_reset` runs it in the loop: the same impulses, W
+    and feasibility.
+    """
+    try:
+        ds = impulsive.solve_double_support(
+            biped,
+            np.array(record.qpos_after),
+            np.array(record.qvel_before),
+            np.array(record.qvel_target),
+            hind=record.hind,
+            landing=record.landing,
+            mu=mu,
+            starts=starts,
+            polish=1,
+        )
+    except GaitsimError as exc:
+        zeros = np.zeros(biped.nu)
+        return dataclasses.replace(
+            record, I_minus=zeros, I_plus=zeros, ground_impulses={}, W=float("nan"),
+            feasible=False, detail=str(exc),
+        )  # fmt: skip
+    ground = {"R1_minus": ds.impulse_R1_minus, "R2": ds.impulse_R2, "R2_plus": ds.impulse_R2_plus}
+    return dataclasses.replace(
+        record, I_minus=np.asarray(ds.I_minus), I_plus=np.asarray(ds.I_plus),
+        ground_impulses=ground, W=float(ds.W), feasible=True, detail="",
+    )  # fmt: skip
 
 
 def apply_impact(

@@ -104,3 +104,7 @@ class SoftContactComputedTorque:
         self.calls += 1
         self.clipped_steps += bool(np.any(ctrl != raw))
         return ctrl
+
+    def torques(self, model: mujoco.MjModel, data: mujoco.MjData, reference, phase) -> np.ndarray:
+        """`replay.control.Controller`: the clipped torques at the state in ``data``."""
+        return self(data, reference.qpos, reference.qvel, reference.qacc)

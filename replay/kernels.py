@@ -1,0 +1,167 @@
+"""The computed torque of point-foot single support as one compiled kernel (numba).
+
+`single_support_torques` is `replay.controller.BatchComputedTorque`'s law written as scalar
+loops over the copies: the contact site's Jacobian and ``Jdot qvel`` from MuJoCo's ``cdof``,
+``cdof_dot`` and ``cvel`` (as ``mj_jacDot``), the desired actuated accelerations (time clock) or
+the virtual constraint on the phase variable, and the (nv - nu + 2)-square system of the
+unactuated dynamics rows and the contact rows, solved by Gaussian elimination with partial
+pivoting. Each copy's torques come from the same scalar code whatever the number of copies, so a
+copy of a batch and the single replay get the same bits. numba compiles it on first use (and
+caches the machine code next to this module); no C compiler is needed.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["single_support_torques"]
+
+
+@numba.njit(cache=True)
+def _solve_small(a: np.ndarray, b: np.ndarray) -> bool:
+    """Solves ``a x = b`` in place (x in ``b``) by partial pivoting; False when singular."""
+    n = b.size
+    for c in range(n):
+        p = c
+        big = abs(a[c, c])
+        for r in range(c + 1, n):
+            if abs(a[r, c]) > big:
+                big, p = abs(a[r, c]), r
+        if not big > 0.0:
+            return False
+        if p != c:
+            for j in range(n):
+                a[c, j], a[p, j] = a[p, j], a[c, j]
+            b[c], b[p] = b[p], b[c]
+        for r in range(c + 1, n):
+            f = a[r, c] / a[c, c]
+            if f != 0.0:
+                for j in range(c, n):
+                    a[r, j] -= f * a[c, j]
+                b[r] -= f * b[c]
+    for c in range(n - 1, -1, -1):
+        s = b[c]
+        for j in range(c + 1, n):
+            s -= a[c, j] * b[j]
+        b[c] = s / a[c, c]
+    return True
+
+
+@numba.njit(cache=True)
+def single_support_torques(
+    mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos, qvel,
+    qr, vr, ar, where, act, unact, chain, sid, body, root, kp, kd, row, phase, out,
+):  # fmt: skip
+    """Unclipped torques ``out`` (n, nu) of copies stacked on the first axis.
+
+    ``mvals`` is MuJoCo's CSR inertia ``MjData.M`` (n, nM); ``where`` (nv, nv) the CSR index of
+    each dense entry (nM for a structural zero); ``chain`` the dofs that move the contact site's
+    body; ``row`` the phase variable's row (used when ``phase``). A singular system gives NaN.
+    """
+    n = qpos.shape[0]
+    nv = qvel.shape[1]
+    nu, nun = act.size, unact.size
+    nm = mvals.shape[1]
+    ns = nun + 2
+    jac = np.zeros((2, nv))
+    h = np.zeros(nv)
+    p0 = np.zeros(nu)
+    d1 = np.zeros(nu)
+    w = np.zeros(nun)
+    qacc = np.zeros(nv)
+    sys = np.zeros((ns, ns))
+    rhs = np.zeros(ns)
+    for i in range(n):
+        m = mvals[i]
+        o0 = site_xpos[i, sid, 0] - subtree_com[i, root, 0]
+        o1 = site_xpos[i, sid, 1] - subtree_com[i, root, 1]
+        o2 = site_xpos[i, sid, 2] - subtree_com[i, root, 2]
+        v = cvel[i, body]
+        t0 = v[3] - (o1 * v[2] - o2 * v[1])
+        t1 = v[4] - (o2 * v[0] - o0 * v[2])
+        t2 = v[5] - (o0 * v[1] - o1 * v[0])
+        jd0 = 0.0
+        jd1 = 0.0
+        for j in range(nv):
+            jac[0, j] = 0.0
+            jac[1, j] = 0.0
+            h[j] = bias[i, j] - passive[i, j]
+        for j in chain:
+            c = cdof[i, j]
+            cd = cdof_dot[i, j]
+            jac[0, j] = c[3] + (c[1] * o2 - c[2] * o1)
+            jac[1, j] = c[5] + (c[0] * o1 - c[1] * o0)
+            jd0 += (cd[3] + (cd[1] * o2 - cd[2] * o1) + (c[1] * t2 - c[2] * t1)) * qvel[i, j]
+            jd1 += (cd[5] + (cd[0] * o1 - cd[1] * o0) + (c[0] * t1 - c[1] * t0)) * qvel[i, j]
+        if not phase:
+            for k in range(nu):
+                a = act[k]
+                p0[k] = ar[i, a] + kd * (vr[i, a] - qvel[i, a]) + kp * (qr[i, a] - qpos[i, a])
+        else:
+            sdr = 0.0
+            sddr = 0.0
+            sd = 0.0
+            for j in range(nv):
+                if row[j] != 0.0:
+                    sdr += vr[i, j] * row[j]
+                    sddr += ar[i, j] * row[j]
+                    sd += qvel[i, j] * row[j]
+            den = 1.0
+            ra = 0.0
+            for k in range(nu):
+                a = act[k]
+                d1[k] = vr[i, a] / sdr
+                d2 = (ar[i, a] - d1[k] * sddr) / sdr**2
+                p0[k] = d2 * sd**2 + kd * (d1[k] * sd - qvel[i, a]) + kp * (qr[i, a] - qpos[i, a])
+                den -= d1[k] * row[a]
+                ra += p0[k] * row[a]
+            for k in range(nu):
+                p0[k] += d1[k] * (ra / den)
+            for col in range(nun):
+                w[col] = row[unact[col]] / den
+        # rows: the unactuated dofs' dynamics, then the two contact rows; unknowns qacc_u, lambda
+        for r in range(ns):
+            rhs_r = 0.0
+            ad1 = 0.0
+            for k in range(nu):
+                a = act[k]
+                if r < nun:
+                    e = where[unact[r], a]
+                    coef = m[e] if e < nm else 0.0
+                else:
+                    coef = jac[r - nun, a]
+                rhs_r += coef * p0[k]
+                ad1 += coef * d1[k]
+            for col in range(nun):
+                u = unact[col]
+                if r < nun:
+                    e = where[unact[r], u]
+                    coef = m[e] if e < nm else 0.0
+                else:
+                    coef = jac[r - nun, u]
+                sys[r, col] = coef + (ad1 * w[col] if phase else 0.0)
+            for col in range(2):
+                sys[r, nun + col] = -jac[col, unact[r]] if r < nun else 0.0
+            if r < nun:
+                rhs[r] = -h[unact[r]] - rhs_r
+            else:
+                rhs[r] = -(jd0 if r == nun else jd1) - rhs_r
+        if not _solve_small(sys, rhs):
+            for k in range(nu):
+                out[i, k] = np.nan
+            continue
+        wu = 0.0
+        for col in range(nun):
+            qacc[unact[col]] = rhs[col]
+            wu += w[col] * rhs[col]
+        for k in range(nu):
+            qacc[act[k]] = p0[k] + (d1[k] * wu if phase else 0.0)
+        for k in range(nu):
+            a = act[k]
+            s = h[a] - jac[0, a] * rhs[nun] - jac[1, a] * rhs[nun + 1]
+            for j in range(nv):
+                e = where[a, j]
+                if e < nm:
+                    s += m[e] * qacc[j]
+            out[i, k] = s
