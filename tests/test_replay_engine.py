@@ -1,0 +1,124 @@
+"""The one replay engine: resets solved after the run, batch copies checked as the single run,
+the compiled controller against a dense solve, control decimation."""
+
+import mujoco
+import numpy as np
+import pytest
+
+import replay
+from gaitsim import dynamics, models
+from gaitsim.errors import TrajectoryError
+from replay.batch import replay_batch
+from replay.controller import BatchComputedTorque, Kinematics
+from replay.perturb import Perturbation
+from replay.reset import apply_reset
+from replay.steps import StepInfo
+
+
+def test_reset_impulses_solved_after_the_run_equal_an_in_loop_solve(ballistic_gait):
+    traj = ballistic_gait.trajectory
+    res = replay.replay(traj, steps=2)
+    biped = models.load_model(traj.model, **traj.variant)
+    mu = dynamics.floor_friction(biped)
+    assert [r.mode for r in res.resets] == ["ideal", "ideal"]
+    for r in res.resets:
+        # the state at the touchdown, before the reset: the configuration and measured velocity
+        d = mujoco.MjData(biped.model)
+        d.qpos[:], d.qvel[:] = r.qpos_after, r.qvel_before
+        mujoco.mj_forward(biped.model, d)
+        ev = StepInfo.make(traj, r.step, biped, "auto").event  # the step's relabelled event
+        loop = apply_reset(
+            biped,
+            d,
+            step=r.step,
+            reference_time=r.reference_time,
+            event_data=dict(ev.data),
+            hind=r.hind,
+            landing=r.landing,
+            mode="ideal",
+            pulse_width=0.002,
+            mu=mu,
+        )
+        assert np.array_equal(loop.qvel_after, r.qvel_after)  # the target, written in the loop
+        assert np.array_equal(loop.I_minus, r.I_minus) and np.array_equal(loop.I_plus, r.I_plus)
+        assert loop.W == r.W and np.isfinite(r.W) and r.W > 0
+        assert loop.feasible == r.feasible is True
+        for name, v in loop.ground_impulses.items():
+            assert np.array_equal(v, r.ground_impulses[name]), name
+    report = res.report()
+    assert [x["W"] for x in report["resets"]] == [r.W for r in res.resets]
+
+
+def _check_rows(checks):
+    return [c.to_json() for c in checks]
+
+
+def test_a_batch_copy_gets_every_check_of_the_single_replay(ballistic_gait):
+    traj = ballistic_gait.trajectory
+    noisy = Perturbation(qpos_noise=0.01, qvel_noise=0.05, seed=3)
+    run = replay_batch(traj, [noisy, None], steps=2, record=[0, 1])
+    for p, copy in zip([noisy, None], run.copies, strict=True):
+        single = replay.replay(traj, steps=2, perturbation=p)
+        full = copy.replay_result()
+        assert _check_rows(full.checks) == _check_rows(single.checks)
+        names = {c.name for c in full.checks if c.source == "simulation"}
+        assert {"friction_cone", "no_slip", "clearance", "tracking", "takeoff"} <= names
+        for side in ("left", "right"):
+            assert np.array_equal(full.contact_forces[side], single.contact_forces[side])
+            assert np.array_equal(full.zmp[side], single.zmp[side], equal_nan=True)
+        for site in single.point_forces:
+            assert np.array_equal(full.point_forces[site], single.point_forces[site])
+        assert full.report()["failed"] == single.report()["failed"]
+    unrecorded = replay_batch(traj, [None], steps=1).copies[0]
+    with pytest.raises(TrajectoryError, match="needs a recorded copy"):
+        unrecorded.replay_result()
+
+
+def test_compiled_controller_equals_a_dense_kkt_solve(ballistic_gait):
+    """The kernel's torques against the dense (qacc, tau, lambda) solve, to 1e-9 N*m."""
+    traj = ballistic_gait.trajectory
+    biped = models.load_model(traj.model, **traj.variant)
+    fast = BatchComputedTorque(biped)
+    rng = np.random.default_rng(7)
+    nv, nu, dofs = biped.nv, biped.nu, biped.actuated_dofs
+    for i in (20, 120, 240, 400):
+        q = traj.qpos[i] + rng.normal(0, 0.01, nv)
+        v = traj.qvel[i] + rng.normal(0, 0.05, nv)
+        d = dynamics.state(biped, q, v)
+        kin = Kinematics.from_data(d)
+        ref = (traj.qpos[i], traj.qvel[i], traj.qacc[i])
+        ctrl = fast(kin, *(x[None] for x in ref), ("left_tip",))[0]
+        m, h = dynamics.mass_matrix(biped, d), dynamics.bias_force(biped, d)
+        jac = dynamics.contact_jacobian(biped, d, ("left_tip",))
+        jdq = dynamics.contact_jacobian_dot_qvel(biped, d, ("left_tip",))
+        a_star = ref[2][dofs] + 40.0 * (ref[1][dofs] - v[dofs]) + 400.0 * (ref[0][dofs] - q[dofs])
+        kkt = np.zeros((nv + 2 + nu, nv + nu + 2))
+        kkt[:nv, :nv], kkt[:nv, nv : nv + nu], kkt[:nv, nv + nu :] = (
+            m,
+            -biped.actuation_matrix,
+            -jac.T,
+        )
+        kkt[nv : nv + 2, :nv] = jac
+        kkt[nv + 2 :, dofs] = np.eye(nu)
+        sol = np.linalg.solve(kkt, np.r_[-h, -jdq, a_star])
+        np.testing.assert_allclose(ctrl, sol[nv : nv + nu], rtol=0, atol=1e-9)
+        assert np.max(np.abs(ctrl)) > 1.0
+        # a stack of copies gives each copy the same bits as alone
+        stack = Kinematics(**{f: np.repeat(getattr(kin, f), 3, axis=0) for f in vars(kin)})
+        many = fast(stack, *(np.repeat(x[None], 3, axis=0) for x in ref), ("left_tip",))
+        assert all(np.array_equal(row, ctrl) for row in many)
+
+
+def test_control_every_one_is_the_plain_replay_and_n_holds_the_torques(ballistic_gait):
+    traj = ballistic_gait.trajectory
+    plain = replay.replay(traj, steps=1)
+    one = replay.replay(traj, steps=1, control_every=1)
+    for name in ("t", "qpos", "qvel", "qpos_ref", "ctrl"):
+        assert np.array_equal(getattr(plain, name), getattr(one, name)), name
+    two = replay.replay(traj, steps=1, control_every=2)
+    n = two.t.size - two.t.size % 2
+    assert np.array_equal(two.ctrl[0:n:2], two.ctrl[1:n:2])  # each torque held for two steps
+    assert two.report()["options"]["control_every"] == 2
+    assert two.steps_completed == 1
+    with pytest.raises(TrajectoryError, match="control_every must be an integer >= 1, got 0"):
+        replay.replay(traj, steps=1, control_every=0)
