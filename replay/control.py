@@ -140,13 +140,12 @@ def control_group(
         ``(qpos_ref (n, nq), ctrl (n, nu), clipped (n,), contact set of each copy)``.
     """
     kin = _kinematics(fields, g, view, own)
-    tau_ref = st.reference_time(kin.qpos, tau)
-    qr, vr, ar, ur = st.lookup(tau_ref)
+    qr, vr, ar, ur = st.lookup(kin.qpos, tau)
     if st.phase is not None:
         sets = {tuple(st.phase.contacts): np.arange(g.size)}
         per_copy = [tuple(st.phase.contacts)] * g.size
     else:
-        per_copy = [st.contacts(float(x)) for x in tau_ref]
+        per_copy = [st.contacts(float(x)) for x in st.reference_time(kin.qpos, tau)]
         by: dict[tuple, list[int]] = {}
         for j, c in enumerate(per_copy):
             by.setdefault(c, []).append(j)

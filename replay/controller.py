@@ -239,7 +239,7 @@ class Kinematics:
         All of them in order are the arrays themselves (not copies).
         """
         first = next(iter(arrays.values()))
-        if ids.size == first.shape[0] and np.array_equal(ids, np.arange(ids.size)):
+        if ids.size == first.shape[0]:  # sorted distinct indices (np.flatnonzero): all of them
             return cls(**{f: arrays[f] for f in KINEMATIC_FIELDS})
         return cls(**{f: arrays[f][ids] for f in KINEMATIC_FIELDS})
 

@@ -165,3 +165,32 @@ def single_support_torques(
                 if e < nm:
                     s += m[e] * qacc[j]
             out[i, k] = s
+
+
+@numba.njit(cache=True)
+def reference_rows(table, ctrl, t_rel, s_ref, row, phase, qpos, tau, out_x, out_u):  # fmt: skip
+    """The reference rows of ``table`` (qpos | qvel | qacc) and ``ctrl`` at each copy's clock.
+
+    The clock is ``tau`` (time into the step) or, with ``phase``, the reference time at which
+    the phase variable ``row . qpos`` takes its value (linear in the samples ``s_ref``); it is
+    clamped to the step, and each row is linear between the two samples around it (one bracket
+    for both tables).
+    """
+    last = t_rel.size - 1
+    for i in range(qpos.shape[0]):
+        if phase:
+            s = 0.0
+            for j in range(row.size):
+                if row[j] != 0.0:
+                    s += qpos[i, j] * row[j]
+            tr = np.interp(s, s_ref, t_rel)
+        else:
+            tr = tau[i]
+        tr = min(max(tr, 0.0), t_rel[last])
+        k = np.searchsorted(t_rel, tr) - 1
+        k = min(max(k, 0), last - 1)
+        w = (tr - t_rel[k]) / (t_rel[k + 1] - t_rel[k])
+        for j in range(table.shape[1]):
+            out_x[i, j] = (1 - w) * table[k, j] + w * table[k + 1, j]
+        for j in range(ctrl.shape[1]):
+            out_u[i, j] = (1 - w) * ctrl[k, j] + w * ctrl[k + 1, j]

@@ -30,7 +30,7 @@ from replay.reset import solve_reset
 from replay.run_checks import segments, simulation_checks, takeoffs
 from replay.steps import phase_variable
 
-__all__ = ["ReplayOptions", "ReplayResult", "replay"]
+__all__ = ["ReplayOptions", "ReplayResult", "Simulated", "replay", "simulate"]
 
 CONTROLLERS = ("computed-torque", "feedforward")
 
@@ -349,11 +349,33 @@ def replay(
         PhysicsDivergenceError: MuJoCo reported a warning (diverging simulation).
     """
     options = dataclasses.replace(options or ReplayOptions(), **kwargs)
+    wall0 = time.perf_counter()
+    sim = simulate(trajectory, options)
+    reference = reference_checks.check_reference(trajectory, sim.biped, mu=sim.mu)
+    return result_of(sim.run, sim.biped, options, reference, mu=sim.mu, wall0=wall0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Simulated:
+    """The engine's run of one copy, before anything is derived or checked (`simulate`)."""
+
+    run: CopyRun
+    biped: models.Biped
+    nominal: models.Biped
+    mu: float
+
+
+def simulate(trajectory: GaitTrajectory, options: ReplayOptions) -> Simulated:
+    """The stepping part of `replay`: the engine's run of one copy, with its record.
+
+    Raises:
+        TrajectoryError: a trajectory that cannot be chained.
+        PhysicsDivergenceError: MuJoCo reported a warning in ``strict`` mode.
+    """
     if options.steps > 1 and trajectory.cyclic is None:
         raise TrajectoryError(
             "steps > 1 needs a trajectory with a cyclic relabelling, got cyclic=None"
         )
-    wall0 = time.perf_counter()
     pert = options.perturbation
     if pert is not None and pert.is_identity():
         pert = None
@@ -378,8 +400,7 @@ def replay(
         mu=mu,
     )
     (run,) = engine.run()
-    reference = reference_checks.check_reference(trajectory, biped, mu=mu)
-    return result_of(run, biped, options, reference, mu=mu, wall0=wall0)
+    return Simulated(run, biped, nominal, mu)
 
 
 # the name the tests and older callers use

@@ -16,6 +16,7 @@ import numpy as np
 from gaitsim import models
 from gaitsim.errors import TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
+from replay import kernels
 from replay.controller import _dot_sparse
 
 __all__ = ["Impact", "StepInfo", "phase_variable", "touches"]
@@ -41,6 +42,7 @@ class StepInfo:
     table: np.ndarray  # reference (qpos | qvel | qacc) per sample
     row_terms: list  # the nonzero (index, coefficient) of row
     impact: Impact | None = None  # a passive impact within the step
+    _ctrl: np.ndarray | None = None  # the reference torques, contiguous
 
     @classmethod
     def make(cls, trajectory: GaitTrajectory, k: int, biped: models.Biped, clock: str) -> StepInfo:
@@ -66,6 +68,7 @@ class StepInfo:
             table,
             terms,
             Impact.find(ref),
+            np.ascontiguousarray(ref.ctrl, float),
         )
 
     def reference_time(self, qpos: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -74,15 +77,20 @@ class StepInfo:
             return np.asarray(tau, float)
         return np.interp(_dot_sparse(qpos, self.row_terms), self.s_ref, self.t_rel)
 
-    def lookup(self, tau: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The reference (qpos, qvel, qacc) (n, nq) and torques (n, nu) at ``tau`` (n,).
+    def lookup(self, qpos: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The reference at the clock of states ``qpos`` (n, nq) reached ``tau`` (n,) into the step.
 
-        One bracket serves all four.
+        Returns (qpos, qvel, qacc) (n, nq) each and the torques (n, nu): `reference_time`,
+        `interp` and `ctrl` in one compiled pass (`replay.kernels.reference_rows`).
         """
-        i, w = self._bracket(tau)
-        x = (1 - w) * self.table[i] + w * self.table[i + 1]
-        nq = self.ref.qpos.shape[1]
-        u = (1 - w) * self.ref.ctrl[i] + w * self.ref.ctrl[i + 1]
+        n, nq = qpos.shape[0], self.ref.qpos.shape[1]
+        x = np.empty((n, self.table.shape[1]))
+        u = np.empty((n, self.ref.ctrl.shape[1]))
+        phase = self.row is not None
+        kernels.reference_rows(
+            self.table, self._ctrl, self.t_rel, self.s_ref if phase else self.t_rel,
+            self.row if phase else self.t_rel[:0], phase, qpos, np.asarray(tau, float), x, u,
+        )  # fmt: skip
         return x[:, :nq], x[:, nq : 2 * nq], x[:, 2 * nq :], u
 
     def interp(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -126,10 +126,16 @@ def _cmd_demo(args: argparse.Namespace, out) -> int:
 
 def _cmd_bench(args: argparse.Namespace, out) -> int:
 
-    from gaitsim.app import bench
+    from gaitsim.app import bench, bench_replay
 
-    report = bench.run(quick=args.quick)
-    if args.json:
+    if args.only is not None:
+        only = bench_replay.parse_only(args.only)
+        report = bench_replay.run(only, quick=args.quick)
+    else:
+        report = bench.run(quick=args.quick)
+    if args.only is not None and not args.json:
+        print("\n".join(f"{k}: {v}" for k, v in report.items()), file=out)
+    elif args.json:
         print(jsonio.dumps(report), file=out)
     else:
         print(bench.format_table(report), file=out)
@@ -245,6 +251,12 @@ def _build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks as ratios measured in one run")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--quick", action="store_true", help="fewer repeats and a smaller sweep")
+    p.add_argument(
+        "--only",
+        metavar="SECTIONS",
+        help="only these comma-separated sections (replay, batch, validate): a flat report with"
+        " replay_ratio, batch_ratio, validate_seconds and render_fps",
+    )
     p.set_defaults(func=_cmd_bench)
     from gaitsim.app import cli_roussel
     from gaitsim.app.cli_commands import add_commands

@@ -1,0 +1,186 @@
+"""``gaitsim bench --only replay,batch,validate``: the replay engine's figures, measured honestly.
+
+* ``replay``: the stepping of `replay.replay` (one copy, with its recording, no files:
+  `replay.sim.simulate`) against raw ``mj_step`` of the same model from the same initial state
+  with the replay's own recorded ``ctrl`` (open loop: the same contacts and work), in the same
+  process: ``replay_ratio`` = raw wall time / replay wall time for the same number of steps.
+  The analysis after the run (derived arrays, the resets' least-work solves, every check) is
+  timed apart (``replay_analysis_s``).
+* ``batch``: `replay.batch.replay_batch` of 512 noisy copies against raw ``mujoco.batch``
+  stepping of the same copies from the same initial states, with copy 0's recorded ``ctrl``
+  applied to every copy, on the machine's cores: ``batch_ratio``.
+* ``validate``: `gaitsim.app.pipelines.validate` of the demo gait for 10 steps with its
+  ``.rrd`` and video (``validate_seconds``), and the frames per second of its video
+  (``render_fps``: frames over the rendering and encoding time).
+
+Timings are medians over repeats; nothing here asserts a time.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from gaitsim.errors import GaitsimError
+
+__all__ = ["SECTIONS", "run"]
+
+SECTIONS = ("replay", "batch", "validate")
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+def _demo_gait():
+    from gaitsim import dynamics, models
+    from gaitsim.gaits import aoustin
+
+    mu = dynamics.floor_friction(models.load_model("aoustin7"))
+    return aoustin.generate_ballistic(
+        L=0.45, T=0.5, arm_amplitude=float(np.radians(36.8)), mu=mu, starts=16
+    )
+
+
+def _raw_open_loop(trajectory, ctrl: np.ndarray) -> float:
+    """Wall time of ``mj_step`` from the replay's initial state under the recorded torques."""
+    from replay import sim
+
+    biped, _ = sim.load_bipeds(trajectory, None, None)
+    m = biped.model
+    d = mujoco.MjData(m)
+    sim.initial_state(trajectory, biped, d, None)
+    t0 = time.perf_counter()
+    for u in ctrl:
+        d.ctrl[:] = u
+        mujoco.mj_step(m, d)
+    return time.perf_counter() - t0
+
+
+def replay_figures(trajectory, repeats: int) -> dict[str, Any]:
+    """The single replay's stepping against raw open-loop stepping (see the module)."""
+    import replay
+    from replay import sim
+
+    options = replay.ReplayOptions(steps=10)
+    sim.simulate(trajectory, options)  # compiles the kernel (cached on disk after the first run)
+    walls, raws = [], []
+    run = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run = sim.simulate(trajectory, options).run
+        walls.append(time.perf_counter() - t0)
+        raws.append(_raw_open_loop(trajectory, run.record.trimmed("ctrl")))
+    t0 = time.perf_counter()
+    res = replay.replay(trajectory, options=options)
+    total = time.perf_counter() - t0
+    step_s, raw_s = statistics.median(walls), statistics.median(raws)
+    return {
+        "replay_ratio": raw_s / step_s,
+        "replay_stepping_s": step_s,
+        "raw_open_loop_s": raw_s,
+        "replay_samples": int(run.record.size),
+        "replay_total_s": total,
+        "replay_analysis_s": total - step_s,
+        "replay_passed": bool(res.passed),
+        "goal_replay_ratio": 0.5,
+    }
+
+
+def batch_figures(trajectory, repeats: int, copies: int = 512) -> dict[str, Any]:
+    """512 noisy copies in `replay.batch` against raw batched stepping (see the module)."""
+    from replay import sim
+    from replay.batch import replay_batch
+    from replay.perturb import Perturbation
+
+    threads = os.cpu_count() or 1
+    perts = [Perturbation(qpos_noise=0.005, qvel_noise=0.02, seed=i) for i in range(copies)]
+    biped, _ = sim.load_bipeds(trajectory, None, None)
+    m = biped.model
+    states = np.empty((copies, mujoco.mj_stateSize(m, _STATE)))
+    d = mujoco.MjData(m)
+    for i, p in enumerate(perts):
+        sim.initial_state(trajectory, biped, d, p)
+        mujoco.mj_getState(m, d, states[i], _STATE)
+    walls, raws, steps = [], [], 0
+    for _ in range(repeats):
+        out = replay_batch(trajectory, perts, steps=2, record=[0], nthread=threads)
+        walls.append(out.wall_time)
+        steps = out.sim_steps
+        ctrl = out.copies[0].ctrl
+        calls = int(round(steps / copies))
+        raw = mujoco.batch.Batch(m, nsim=copies, nthread=threads, persistent=True)
+        raw.state[:] = states
+        bound = raw.bind("ctrl")
+        t0 = time.perf_counter()
+        for c in range(calls):
+            bound[:] = ctrl[min(c, len(ctrl) - 1)]
+            raw.step()
+        raws.append(time.perf_counter() - t0)
+    wall, raw_s = statistics.median(walls), statistics.median(raws)
+    return {
+        "batch_ratio": (steps / wall) / (copies * calls / raw_s),
+        "batch_copies": copies,
+        "batch_sim_steps": int(steps),
+        "batch_wall_s": wall,
+        "batch_raw_s": raw_s,
+        "batch_threads": threads,
+        "goal_batch_ratio": 0.6,
+    }
+
+
+def validate_figures(trajectory) -> dict[str, Any]:
+    """`gaitsim validate` of the demo gait, 10 steps, with its recording and video."""
+    import replay
+    from gaitsim.app import pipelines
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        done = pipelines.validate(
+            trajectory, Path(tmp), options=replay.ReplayOptions(steps=10), rrd="run.rrd",
+            video="run.mp4",
+        )  # fmt: skip
+        total = time.perf_counter() - t0
+    video_s = done.seconds.get("video", 0.0)
+    return {
+        "validate_seconds": total,
+        "validate_parts_s": dict(done.seconds),
+        "validate_passed": bool(done.result.passed),
+        "render_fps": done.frames / video_s if video_s else 0.0,
+        "render_frames": int(done.frames),
+        "goal_validate_seconds": 5.0,
+        "goal_render_fps": 60.0,
+    }
+
+
+def parse_only(text: str) -> list[str]:
+    """The sections named in ``--only`` (comma-separated), checked against `SECTIONS`."""
+    names = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [x for x in names if x not in SECTIONS]
+    if bad or not names:
+        raise GaitsimError(f"--only must name sections of {list(SECTIONS)}, got {text!r}")
+    return names
+
+
+def run(only: Sequence[str], *, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
+    """The figures of the sections ``only`` as one flat JSON object, with the machine."""
+    gait = _demo_gait()
+    reps = 1 if quick else repeats
+    out: dict[str, Any] = {
+        "cpu_count": os.cpu_count(),
+        "load_average_1min": os.getloadavg()[0],
+        "mujoco": mujoco.__version__,
+    }
+    if "replay" in only:
+        out.update(replay_figures(gait.trajectory, reps))
+    if "batch" in only:
+        out.update(batch_figures(gait.trajectory, reps))
+    if "validate" in only:
+        out.update(validate_figures(gait.trajectory))
+    return out
