@@ -7,9 +7,11 @@ follows from the held contacts (``J qacc + Jdot qvel = 0``), and
 angle is free (underactuated) and evolves with the dynamics; in double support the redundancy is
 resolved by least torque within the friction cones (Kaddar Appendix A).
 
-`BatchComputedTorque` is the same controller over a stack of simulations (`replay.batch`), for
-one contact point; `replay.replay` uses it with a stack of one wherever it applies, so that a
-copy in a batch and the single run compute bit-identical torques.
+`BatchComputedTorque` is the same controller over a stack of simulations for one contact point,
+through the compiled kernel `replay.kernels.single_support_torques`; the engine
+(`replay.engine`) uses it for one copy or many wherever it applies, so that a copy in a batch and
+the single run compute bit-identical torques. `pd_feedback` is the one PD law and `selection`
+the one selection matrix of the replay's controllers (`replay.control` has their protocol).
 """
 
 from __future__ import annotations
@@ -55,6 +57,33 @@ def ctrl_bounds(biped: Biped) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
+def selection(biped: Biped) -> np.ndarray:
+    """The selection matrix S (nu, nv) of the actuated joints: ``S qacc = qacc[actuated_dofs]``.
+
+    The one selection matrix of the replay's controllers.
+    """
+    dofs = np.asarray(biped.actuated_dofs)
+    sel = np.zeros((dofs.size, biped.nv))
+    sel[np.arange(dofs.size), dofs] = 1.0
+    return sel
+
+
+def pd_feedback(
+    gains: Gains,
+    acc_ref: np.ndarray | float,
+    qpos_ref: np.ndarray,
+    qpos: np.ndarray,
+    qvel_ref: np.ndarray,
+    qvel: np.ndarray,
+) -> np.ndarray:
+    """The PD law of every replay controller.
+
+    ``acc_ref + K_d (qvel_ref - qvel) + K_p (qpos_ref - qpos)``, in that order of sums (the
+    compiled kernel `replay.kernels` uses the same).
+    """
+    return acc_ref + gains.kd * (qvel_ref - qvel) + gains.kp * (qpos_ref - qpos)
+
+
 _CONSISTENT = 1e-9  # m/s^2: contact rows met by the plain least-squares acceleration
 
 
@@ -78,6 +107,7 @@ class ComputedTorque:
         self.gains = gains or default_gains()
         self.mu = mu
         self.dofs = biped.actuated_dofs
+        self.sel = selection(biped)
         self.lo, self.hi = ctrl_bounds(biped)
         self.clipped_steps = 0
         self.calls = 0
@@ -92,16 +122,12 @@ class ComputedTorque:
         contacts: Sequence[str],
     ) -> np.ndarray:
         """Returns the full desired acceleration (nv,) consistent with the held contacts."""
-        g = self.gains
         dofs = self.dofs
-        a_des = (
-            qacc_ref[dofs]
-            + g.kd * (qvel_ref[dofs] - data.qvel[dofs])
-            + g.kp * (qpos_ref[dofs] - data.qpos[dofs])
-        )
-        nv = self.biped.nv
-        sel = np.zeros((dofs.size, nv))
-        sel[np.arange(dofs.size), dofs] = 1.0
+        a_des = pd_feedback(
+            self.gains, qacc_ref[dofs], qpos_ref[dofs], data.qpos[dofs], qvel_ref[dofs],
+            data.qvel[dofs],
+        )  # fmt: skip
+        sel = self.sel
         if contacts:
             jac = dynamics.contact_jacobian(self.biped, data, contacts)
             jdq = dynamics.contact_jacobian_dot_qvel(self.biped, data, contacts)
@@ -138,13 +164,9 @@ class ComputedTorque:
         d1 = qvel_ref[dofs] / s_dot_ref
         d2 = (qacc_ref[dofs] - d1 * s_dd_ref) / s_dot_ref**2
         s_dot = float(phase_row @ data.qvel)
-        sel = np.zeros((dofs.size, self.biped.nv))
-        sel[np.arange(dofs.size), dofs] = 1.0
-        c = sel - np.outer(d1, phase_row)
-        r = (
-            d2 * s_dot**2
-            + g.kd * (d1 * s_dot - data.qvel[dofs])
-            + g.kp * (qpos_ref[dofs] - data.qpos[dofs])
+        c = self.sel - np.outer(d1, phase_row)
+        r = pd_feedback(
+            g, d2 * s_dot**2, qpos_ref[dofs], data.qpos[dofs], d1 * s_dot, data.qvel[dofs]
         )
         return c, r
 
@@ -188,10 +210,9 @@ class ComputedTorque:
 
 
 # --- the computed torque over a stack of simulations ----------------------------------------------
-# Every product below is written as elementwise operations and sums over a fixed, explicit
-# order of terms, and the only solver is `np.linalg.solve` (one LAPACK call per matrix): each
-# simulation's torques are then bit-identical whether it is computed alone (n = 1, as
-# `replay.replay` does) or inside a stack of any size (`replay.batch`).
+# The torques come from one compiled kernel that loops over the copies with scalar code (its own
+# Gaussian elimination, no LAPACK): each simulation's torques are bit-identical whether it is
+# computed alone (n = 1, `replay.replay`) or inside a stack of any size (`replay.batch`).
 
 #: MjData fields `Kinematics` reads (position and velocity stages).
 KINEMATIC_FIELDS = (
@@ -270,9 +291,7 @@ class BatchComputedTorque:
         m = biped.model
         self.act = np.asarray(biped.actuated_dofs)
         self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
-        sel = np.zeros((self.act.size, biped.nv))
-        sel[np.arange(self.act.size), self.act] = 1.0
-        self._selection = np.array_equal(np.asarray(biped.actuation_matrix), sel.T)
+        self._selection = np.array_equal(np.asarray(biped.actuation_matrix), selection(biped).T)
         rows = np.repeat(np.arange(m.nv), m.M_rownnz)
         self._m_rows, self._m_cols = rows, np.asarray(m.M_colind)
         # position of each dense entry in the CSR values, nM for a structural zero

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from gaitsim.models import Biped
-from replay.controller import Gains, ctrl_bounds, default_gains
+from replay.controller import Gains, ctrl_bounds, default_gains, pd_feedback
 
 __all__ = ["FeedforwardPD"]
 
@@ -44,8 +44,9 @@ class FeedforwardPD:
         g, dofs = self.gains, self.dofs
         mujoco.mj_fullM(self.biped.model, data, self._mass)
         inertia = np.diag(self._mass)[dofs]
-        ctrl = np.asarray(ctrl_ref, float) + inertia * (
-            g.kp * (qpos_ref[dofs] - data.qpos[dofs]) + g.kd * (qvel_ref[dofs] - data.qvel[dofs])
+        # 0 + kd e_v + kp e_q: the same bits as kp e_q + kd e_v (IEEE addition commutes)
+        ctrl = np.asarray(ctrl_ref, float) + inertia * pd_feedback(
+            g, 0.0, qpos_ref[dofs], data.qpos[dofs], qvel_ref[dofs], data.qvel[dofs]
         )
         out = np.clip(ctrl, self.lo, self.hi)
         if np.any(out != ctrl):

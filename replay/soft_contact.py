@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from gaitsim.models import Biped
-from replay.controller import Gains, ctrl_bounds, default_gains
+from replay.controller import Gains, ctrl_bounds, default_gains, pd_feedback
 
 __all__ = ["SoftContactComputedTorque"]
 
@@ -65,10 +65,8 @@ class SoftContactComputedTorque:
         """
         g, act, un = self.gains, self.act, self.unact
         qacc = np.zeros(self.biped.nv)  # Newton starts from rest: no state between calls
-        qacc[act] = (
-            qacc_ref[act]
-            + g.kd * (qvel_ref[act] - data.qvel[act])
-            + g.kp * (qpos_ref[act] - data.qpos[act])
+        qacc[act] = pd_feedback(
+            g, qacc_ref[act], qpos_ref[act], data.qpos[act], qvel_ref[act], data.qvel[act]
         )
         # Newton's method with backtracking on |residual|: the residual is the gradient of a
         # strictly convex function of the unknowns (M is positive definite and the soft

@@ -46,6 +46,7 @@ class StepInfo:
 
     @classmethod
     def make(cls, trajectory: GaitTrajectory, k: int, biped: models.Biped, clock: str) -> StepInfo:
+        """Step ``k`` of ``trajectory`` (relabelled by its cyclic map for k > 0) under ``clock``."""
         ref = trajectory.step(k, biped) if k else trajectory
         resets_ev = [e for e in ref.events if e.kind == "impulsive_reset"]
         event = resets_ev[0] if resets_ev else None
