@@ -131,10 +131,12 @@ def control_group(
     controls: list[ControlSet],
     fresh: np.ndarray,
     held: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
     """Torques of the copies ``g`` of step ``st``, ``tau`` (s) into it.
 
-    Copies where ``fresh`` is False keep their ``held`` torques (control decimation).
+    Copies where ``fresh`` is False keep their ``held`` torques (control decimation);
+    ``bounds`` are every copy's (lower, upper) torque bounds, (n_all, nu) each.
 
     Returns:
         ``(qpos_ref (n, nq), ctrl (n, nu), clipped (n,), contact set of each copy)``.
@@ -153,9 +155,10 @@ def control_group(
     ctrl = np.array(held[g])
     clip = np.zeros(g.size, int)
     for contacts, js in sets.items():
-        js = js[fresh[js]]
-        if not js.size:
-            continue
+        if not fresh.all():
+            js = js[fresh[js]]
+            if not js.size:
+                continue
         phase = Phase(contacts, st.row)
         first = controls[g[js[0]]]
         if first.select(phase) is None:  # the kernel depends on the model's structure only
@@ -163,9 +166,7 @@ def control_group(
             if js.size < g.size:
                 sub = Kinematics(**{name: getattr(kin, name)[js] for name in KINEMATIC_FIELDS})
             raw = first.fast(sub, qr[js], vr[js], ar[js], contacts, phase_row=st.row)
-            lo = np.array([controls[g[j]].lo for j in js])
-            hi = np.array([controls[g[j]].hi for j in js])
-            out = np.clip(raw, lo, hi)
+            out = np.clip(raw, bounds[0][g[js]], bounds[1][g[js]])
             ctrl[js] = out
             clip[js] = np.any(out != raw, axis=1)
             continue

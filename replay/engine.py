@@ -113,6 +113,9 @@ class Engine:
         self.pushed = np.array([p is None or p.push_impulse == 0.0 for p in perturbations])
         self.push_step = np.array([0 if p is None else p.push_step for p in perturbations])
         self.push_phase = np.array([0.0 if p is None else p.push_phase for p in perturbations])
+        self.bounds = (np.array([c.lo for c in controls]), np.array([c.hi for c in controls]))
+        self.pushed_all = bool(self.pushed.all())
+        self._groups: list | None = None
         self.ctrl = np.zeros((n, nominal.nu))  # the torques held between controller calls
         self.since = np.zeros(n, int)  # physics steps since the copy's controller last ran
 
@@ -126,6 +129,7 @@ class Engine:
         """Ends copy ``i``'s run early (``strict`` raises on a divergence instead)."""
         if divergence and self.options.strict:
             raise PhysicsDivergenceError(why)
+        self._groups = None
         self.active[i] = False
         r = self.runs[i]
         r.fell, r.failure = True, why
@@ -139,6 +143,7 @@ class Engine:
 
     def _next_step(self, i: int, t: float) -> None:
         self._close_step(i)
+        self._groups = None
         self.runs[i].steps_completed += 1
         self.k[i] += 1
         self.start[i] = t
@@ -147,9 +152,10 @@ class Engine:
     def run(self) -> list[CopyRun]:
         """Steps every copy until it completes its steps or ends early."""
         be = self.backend
-        while self.active.any():
+        while self._groups is not None or self.active.any():
             t_now = be.time()
-            self._pushes(t_now)
+            if not self.pushed_all:
+                self._pushes(t_now)
             if self.view is not None:
                 ids = np.flatnonzero(self.active & ~self.own)
                 if ids.size:
@@ -158,19 +164,31 @@ class Engine:
                     self.view.forward(ids)
             # the groups are fixed before any copy moves on: a copy that ends its step here is
             # tested again in its next step at the next pass, before it is stepped
-            ks = self.k[self.active]
-            groups = [(kk, np.flatnonzero(self.active & (self.k == kk))) for kk in np.unique(ks)]
             ready = []
-            for kk, g in groups:
-                g, tau = self._events(int(kk), g, t_now)
+            for kk, g in self._current_groups():
+                g, tau = self._events(kk, g, t_now)
                 if g.size:
-                    ready.append((self.info(int(kk)), g, tau))
-            self.active &= self.k < self.options.steps
+                    ready.append((self.info(kk), g, tau))
+            if self._groups is None:  # an event moved a copy on or ended it
+                self.active &= self.k < self.options.steps
+                if not self.active.any():
+                    break
             stepping = [self._control(st, g, tau, t_now) for st, g, tau in ready]
             stepping = [g for g in stepping if g.size]
-            if stepping:
+            if len(stepping) == 1:
+                self._step(stepping[0])  # one group: already in order
+            elif stepping:
                 self._step(np.sort(np.concatenate(stepping)))
         return self.runs
+
+    def _current_groups(self) -> list[tuple[int, np.ndarray]]:
+        """The active copies by step, (step, copies); kept until an event changes them."""
+        if self._groups is None:
+            ks = self.k[self.active]
+            self._groups = [
+                (int(kk), np.flatnonzero(self.active & (self.k == kk))) for kk in np.unique(ks)
+            ]
+        return self._groups
 
     def _pushes(self, t_now: np.ndarray) -> None:
         due = self.active & ~self.pushed & (self.k == self.push_step)
@@ -185,6 +203,7 @@ class Engine:
             self.backend.store(i, d)
         if ids.size:
             self.pushed[ids] = True
+            self.pushed_all = bool(self.pushed.all())
             self.backend.forward(ids)
 
     def _events(self, kk: int, g: np.ndarray, t_now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -285,18 +304,20 @@ class Engine:
         every = self.options.control_every
         fresh = self.since[g] % every == 0 if every > 1 else np.ones(g.size, bool)
         qref, ctrl, clip, held = control_group(
-            st, g, tau, be.fields, self.view, self.own, self.controls, fresh, self.ctrl
-        )
-        bad = ~np.all(np.isfinite(ctrl), axis=1) | (np.max(np.abs(ctrl), axis=1) > _CTRL_ABSURD)
-        for j in np.flatnonzero(bad):
-            self.end(
-                g[j],
-                f"controller torques diverged at t = {t_now[g[j]]:.4f} s"
-                f" (max |ctrl| {np.max(np.abs(ctrl[j])):.3g} N*m)",
-            )
-        ok = np.flatnonzero(~bad)
-        held = [held[j] for j in ok]
-        g, ctrl, qref, clip = g[ok], ctrl[ok], qref[ok], clip[ok]
+            st, g, tau, be.fields, self.view, self.own, self.controls, fresh, self.ctrl,
+            self.bounds,
+        )  # fmt: skip
+        bad = ~(np.max(np.abs(ctrl), axis=1) <= _CTRL_ABSURD)  # NaN or beyond the bound
+        if bad.any():
+            for j in np.flatnonzero(bad):
+                self.end(
+                    g[j],
+                    f"controller torques diverged at t = {t_now[g[j]]:.4f} s"
+                    f" (max |ctrl| {np.max(np.abs(ctrl[j])):.3g} N*m)",
+                )
+            ok = np.flatnonzero(~bad)
+            held = [held[j] for j in ok]
+            g, ctrl, qref, clip = g[ok], ctrl[ok], qref[ok], clip[ok]
         self.ctrl[g] = ctrl
         self.since[g] += 1
         be.fields["ctrl"][g] = ctrl
