@@ -103,8 +103,12 @@ class Engine:
         self.hip = m.site("hip").id
         self.sid = {s: m.site(s).id for s in nominal.all_contact_sites}
         self.runs = [CopyRun() for _ in range(n)]
+        self.recorded = np.zeros(n, bool)
         for i in record:
             self.runs[i].record = Recorder(sims[i].model, nominal.nq, nominal.nu)
+            self.recorded[i] = True
+        self.clipped = np.zeros(n, int)  # controller calls whose torques were clipped
+        self.samples = np.zeros(n, int)
         self.k = np.zeros(n, int)
         self.start = np.zeros(n)
         self.first = np.zeros(n, int)  # the record's first sample of the copy's current step
@@ -179,6 +183,8 @@ class Engine:
                 self._step(stepping[0])  # one group: already in order
             elif stepping:
                 self._step(np.sort(np.concatenate(stepping)))
+        for i, run in enumerate(self.runs):
+            run.clipped_steps, run.samples = int(self.clipped[i]), int(self.samples[i])
         return self.runs
 
     def _current_groups(self) -> list[tuple[int, np.ndarray]]:
@@ -217,8 +223,9 @@ class Engine:
         z = {c: xpos[:, i, 2] for c, i in self.sid.items()}  # contact-point heights per copy
         fall = xpos[:, self.hip, 2] < _FALL_HEIGHT
         go = ~fall
-        for i in g[fall]:
-            self.end(i, f"fell: hip below {_FALL_HEIGHT} m at t = {t_now[i]:.4f} s")
+        if fall.any():
+            for i in g[fall]:
+                self.end(i, f"fell: hip below {_FALL_HEIGHT} m at t = {t_now[i]:.4f} s")
         imp = st.impact
         if imp is not None:  # the passive impact within the step
             pending = go & ~self.impacted[g] & (tau > _TOUCHDOWN_FRACTION * imp.t)
@@ -251,7 +258,9 @@ class Engine:
                 )
         if st.landing is not None:
             stance = (st.phase or st.ref.phases[-1]).contacts
-            touch = go & (tau > _TOUCHDOWN_FRACTION * st.duration) & touches(z, stance, st.landing)
+            touch = go & (tau > _TOUCHDOWN_FRACTION * st.duration)
+            if touch.any():  # the contact test only in the step's second half
+                touch &= touches(z, stance, st.landing)
             go &= ~touch
             reset = []
             for i in g[touch]:
@@ -265,6 +274,8 @@ class Engine:
             for i in g[on_time]:
                 self._next_step(i, float(t_now[i]))
         late = go & (tau > st.duration * (1 + _LATE_FRACTION))
+        if not late.any():
+            return g[go], tau[go]
         go &= ~late
         for i in g[late]:
             self.end(
@@ -321,11 +332,12 @@ class Engine:
         self.ctrl[g] = ctrl
         self.since[g] += 1
         be.fields["ctrl"][g] = ctrl
-        for j, i in enumerate(g):
-            run = self.runs[i]
-            run.clipped_steps += int(clip[j])
-            run.samples += 1
-            rec = run.record
+        self.clipped[g] += clip
+        self.samples[g] += 1
+        js = range(g.size) if self.recorded.all() else np.flatnonzero(self.recorded[g])
+        for j in js:
+            i = g[j]
+            rec = self.runs[i].record
             if rec is not None:
                 row = rec.next_row()
                 be.record(i, rec.state[row])
