@@ -85,9 +85,16 @@ class ControlSet:
         self.fast = BatchComputedTorque(biped, gains)
         self.lo, self.hi = self.rigid.lo, self.rigid.hi
         self.scratch = mujoco.MjData(biped.model)
+        self._chosen: dict[tuple, Controller | None] = {}
 
     def select(self, phase: Phase) -> Controller | None:
         """The per-copy controller of ``phase``, or None where the compiled kernel applies."""
+        key = (phase.contacts, phase.row is None)
+        if key not in self._chosen:
+            self._chosen[key] = self._select(phase)
+        return self._chosen[key]
+
+    def _select(self, phase: Phase) -> Controller | None:
         if self.feedforward is not None:
             return self.feedforward
         if self.fast.covers(phase.contacts):

@@ -107,6 +107,7 @@ class Engine:
         for i in record:
             self.runs[i].record = Recorder(sims[i].model, nominal.nq, nominal.nu)
             self.recorded[i] = True
+        self.every_step = np.ones(n, bool)  # `fresh` without control decimation
         self.clipped = np.zeros(n, int)  # controller calls whose torques were clipped
         self.samples = np.zeros(n, int)
         self.k = np.zeros(n, int)
@@ -313,7 +314,7 @@ class Engine:
         """Torques of the copies ``g`` written into the backend; returns those that step."""
         be = self.backend
         every = self.options.control_every
-        fresh = self.since[g] % every == 0 if every > 1 else np.ones(g.size, bool)
+        fresh = self.since[g] % every == 0 if every > 1 else self.every_step[: g.size]
         qref, ctrl, clip, held = control_group(
             st, g, tau, be.fields, self.view, self.own, self.controls, fresh, self.ctrl,
             self.bounds,

@@ -16,3 +16,13 @@ def test_bench_quick_reports_every_ratio():
     text = bench.format_table(report)
     assert "replay / raw mj_step" in text and "sweep speed-up" in text
     assert "kaddar9 optimum" in text
+
+
+def test_bench_only_names_its_sections(capsys):
+    from gaitsim.app import bench_replay, cli
+
+    assert bench_replay.parse_only("replay, batch,validate") == ["replay", "batch", "validate"]
+    assert cli.main(["bench", "--only", "replay,render", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "--only must name sections of ['replay', 'batch', 'validate']" in err
+    assert err.count("\n") == 1
