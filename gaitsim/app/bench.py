@@ -1,6 +1,7 @@
 """``gaitsim bench``: every benchmark as a ratio measured in the same run on this machine.
 
-* replay throughput / raw `mujoco.mj_step` throughput on the same model (controller overhead);
+* replay stepping (with its recording) / raw open-loop `mujoco.mj_step` of the same model from
+  the same initial state with the replay's own recorded ctrl (`gaitsim.app.bench_replay`);
 * simulated seconds per wall second of the replay;
 * wall time of one ballistic (L, T, a) solve, cold and warm-started, and of a small W(a) sweep
   on the machine's cores (the paper gives no CPU time for it);
@@ -29,16 +30,6 @@ import numpy as np
 from gaitsim import models
 
 __all__ = ["run"]
-
-
-def _raw_steps_per_second(model: mujoco.MjModel, qpos: np.ndarray, steps: int) -> float:
-    data = mujoco.MjData(model)
-    data.qpos[:] = qpos
-    mujoco.mj_forward(model, data)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        mujoco.mj_step(model, data)
-    return steps / (time.perf_counter() - t0)
 
 
 def _raw_batch_steps_per_second(
@@ -108,26 +99,20 @@ def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
         "fig4_extrapolated_s": sweep_s / (3 * len(amps)) * 93,
         "goal_fig4_s": 60.0,
     }
-    # replay versus raw stepping on the same model and state
-    steps = 2 if quick else 4
-    walls = []
-    res = None
-    for _ in range(1 if quick else repeats):
-        t0 = time.perf_counter()
-        res = replay.replay(gait.trajectory, steps=steps)
-        walls.append(time.perf_counter() - t0)
-    n_sim = res.t.size
-    replay_sps = n_sim / statistics.median(walls)
-    raw = statistics.median(
-        _raw_steps_per_second(biped.model, gait.trajectory.qpos[0], 20000) for _ in range(repeats)
-    )
+    # replay stepping versus raw open-loop mj_step with its own recorded ctrl (bench_replay)
+    from gaitsim.app import bench_replay
+
+    fig = bench_replay.replay_figures(gait.trajectory, 1 if quick else repeats)
+    res = replay.replay(gait.trajectory, steps=2 if quick else 4)
+    n_sim = fig["replay_samples"]
     out["replay"] = {
         "sim_steps": int(n_sim),
-        "replay_steps_per_s": replay_sps,
-        "raw_mj_step_steps_per_s": raw,
-        "ratio_replay_over_raw": replay_sps / raw,
+        "replay_steps_per_s": n_sim / fig["replay_stepping_s"],
+        "raw_mj_step_steps_per_s": n_sim / fig["raw_open_loop_s"],
+        "ratio_replay_over_raw": fig["replay_ratio"],
         "goal_ratio_without_recording": 0.5,
-        "sim_seconds_per_wall_second": replay_sps * biped.model.opt.timestep,
+        "sim_seconds_per_wall_second": n_sim / fig["replay_stepping_s"] * biped.model.opt.timestep,
+        "replay_total_s": fig["replay_total_s"],
         "resets": len(res.resets),
     }
     # sweep speed-up over serial on this machine's cores (a cheap real generator)
