@@ -1,7 +1,11 @@
-"""Model-based checks of a reference gait, before any simulation (the same `gaitsim.checks`)."""
+"""Model-based checks of a reference gait, before any simulation (the same `gaitsim.checks`).
+
+Every sample is evaluated in one reused `mujoco.MjData`.
+"""
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from gaitsim import checks, dynamics, models
@@ -26,6 +30,14 @@ def check_reference(
     src = "reference"
     out: list[checks.CheckResult] = []
     t = trajectory.t
+    d = mujoco.MjData(biped.model)  # one MjData for every sample below
+
+    def at(q: np.ndarray, v: np.ndarray | None = None) -> mujoco.MjData:
+        d.qpos[:] = q
+        d.qvel[:] = 0.0 if v is None else v
+        mujoco.mj_forward(biped.model, d)
+        return d
+
     for ph in trajectory.phases:
         mask = (t >= ph.t0) & (t <= ph.t1)
         for site in ph.contacts:
@@ -35,9 +47,9 @@ def check_reference(
             if f is None:
                 f = np.array(
                     [
-                        dynamics.inverse_dynamics(
-                            biped, dynamics.state(biped, q, v), a, ph.contacts, mu=mu
-                        ).forces[ph.contacts.index(site)]
+                        dynamics.inverse_dynamics(biped, at(q, v), a, ph.contacts, mu=mu).forces[
+                            ph.contacts.index(site)
+                        ]
                         for q, v, a in zip(
                             trajectory.qpos[mask],
                             trajectory.qvel[mask],
@@ -55,9 +67,9 @@ def check_reference(
         if free:
             idx = np.flatnonzero(mask)[1:-1]
             heights = []
+            sids = [biped.model.site(s).id for s in free]
             for i in idx:
-                d = dynamics.state(biped, trajectory.qpos[i])
-                heights.append(min(d.site(s).xpos[2] for s in free))
+                heights.append(min(at(trajectory.qpos[i]).site_xpos[sid][2] for sid in sids))
             out.append(
                 checks.clearance(
                     t[idx],
@@ -78,7 +90,7 @@ def check_reference(
         out.append(checks.impulsive_friction(ev.t, imp, mu=mu, source=src, step=0, tol=1e-9))
         if "qvel_plus" in ev.data:
             i = int(np.argmin(np.abs(t - ev.t)))
-            d = dynamics.state(biped, trajectory.qpos[i], np.asarray(ev.data["qvel_plus"]))
+            d = at(trajectory.qpos[i], np.asarray(ev.data["qvel_plus"]))
             hind = [s for s in ev.contacts[1:]]
             vz = (
                 min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in hind)
