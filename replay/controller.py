@@ -7,9 +7,11 @@ follows from the held contacts (``J qacc + Jdot qvel = 0``), and
 angle is free (underactuated) and evolves with the dynamics; in double support the redundancy is
 resolved by least torque within the friction cones (Kaddar Appendix A).
 
-`BatchComputedTorque` is the same controller over a stack of simulations (`replay.batch`), for
-one contact point; `replay.replay` uses it with a stack of one wherever it applies, so that a
-copy in a batch and the single run compute bit-identical torques.
+`BatchComputedTorque` is the same controller over a stack of simulations for one contact point,
+through the compiled kernel `replay.kernels.single_support_torques`; the engine
+(`replay.engine`) uses it for one copy or many wherever it applies, so that a copy in a batch and
+the single run compute bit-identical torques. `pd_feedback` is the one PD law and `selection`
+the one selection matrix of the replay's controllers (`replay.control` has their protocol).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 
 from gaitsim import dynamics
 from gaitsim.models import Biped
+from replay import kernels
 
 __all__ = ["ComputedTorque", "Gains", "default_gains"]
 
@@ -54,6 +57,33 @@ def ctrl_bounds(biped: Biped) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
+def selection(biped: Biped) -> np.ndarray:
+    """The selection matrix S (nu, nv) of the actuated joints: ``S qacc = qacc[actuated_dofs]``.
+
+    The one selection matrix of the replay's controllers.
+    """
+    dofs = np.asarray(biped.actuated_dofs)
+    sel = np.zeros((dofs.size, biped.nv))
+    sel[np.arange(dofs.size), dofs] = 1.0
+    return sel
+
+
+def pd_feedback(
+    gains: Gains,
+    acc_ref: np.ndarray | float,
+    qpos_ref: np.ndarray,
+    qpos: np.ndarray,
+    qvel_ref: np.ndarray,
+    qvel: np.ndarray,
+) -> np.ndarray:
+    """The PD law of every replay controller.
+
+    ``acc_ref + K_d (qvel_ref - qvel) + K_p (qpos_ref - qpos)``, in that order of sums (the
+    compiled kernel `replay.kernels` uses the same).
+    """
+    return acc_ref + gains.kd * (qvel_ref - qvel) + gains.kp * (qpos_ref - qpos)
+
+
 _CONSISTENT = 1e-9  # m/s^2: contact rows met by the plain least-squares acceleration
 
 
@@ -77,6 +107,7 @@ class ComputedTorque:
         self.gains = gains or default_gains()
         self.mu = mu
         self.dofs = biped.actuated_dofs
+        self.sel = selection(biped)
         self.lo, self.hi = ctrl_bounds(biped)
         self.clipped_steps = 0
         self.calls = 0
@@ -91,16 +122,12 @@ class ComputedTorque:
         contacts: Sequence[str],
     ) -> np.ndarray:
         """Returns the full desired acceleration (nv,) consistent with the held contacts."""
-        g = self.gains
         dofs = self.dofs
-        a_des = (
-            qacc_ref[dofs]
-            + g.kd * (qvel_ref[dofs] - data.qvel[dofs])
-            + g.kp * (qpos_ref[dofs] - data.qpos[dofs])
-        )
-        nv = self.biped.nv
-        sel = np.zeros((dofs.size, nv))
-        sel[np.arange(dofs.size), dofs] = 1.0
+        a_des = pd_feedback(
+            self.gains, qacc_ref[dofs], qpos_ref[dofs], data.qpos[dofs], qvel_ref[dofs],
+            data.qvel[dofs],
+        )  # fmt: skip
+        sel = self.sel
         if contacts:
             jac = dynamics.contact_jacobian(self.biped, data, contacts)
             jdq = dynamics.contact_jacobian_dot_qvel(self.biped, data, contacts)
@@ -137,13 +164,9 @@ class ComputedTorque:
         d1 = qvel_ref[dofs] / s_dot_ref
         d2 = (qacc_ref[dofs] - d1 * s_dd_ref) / s_dot_ref**2
         s_dot = float(phase_row @ data.qvel)
-        sel = np.zeros((dofs.size, self.biped.nv))
-        sel[np.arange(dofs.size), dofs] = 1.0
-        c = sel - np.outer(d1, phase_row)
-        r = (
-            d2 * s_dot**2
-            + g.kd * (d1 * s_dot - data.qvel[dofs])
-            + g.kp * (qpos_ref[dofs] - data.qpos[dofs])
+        c = self.sel - np.outer(d1, phase_row)
+        r = pd_feedback(
+            g, d2 * s_dot**2, qpos_ref[dofs], data.qpos[dofs], d1 * s_dot, data.qvel[dofs]
         )
         return c, r
 
@@ -177,12 +200,19 @@ class ComputedTorque:
             self.clipped_steps += 1
         return ctrl, inv
 
+    def torques(self, model: mujoco.MjModel, data: mujoco.MjData, reference, phase) -> np.ndarray:
+        """`replay.control.Controller`: the clipped torques at the state in ``data``."""
+        ctrl, _ = self(
+            data, reference.qpos, reference.qvel, reference.qacc, phase.contacts,
+            phase_row=phase.row,
+        )  # fmt: skip
+        return ctrl
+
 
 # --- the computed torque over a stack of simulations ----------------------------------------------
-# Every product below is written as elementwise operations and sums over a fixed, explicit
-# order of terms, and the only solver is `np.linalg.solve` (one LAPACK call per matrix): each
-# simulation's torques are then bit-identical whether it is computed alone (n = 1, as
-# `replay.replay` does) or inside a stack of any size (`replay.batch`).
+# The torques come from one compiled kernel that loops over the copies with scalar code (its own
+# Gaussian elimination, no LAPACK): each simulation's torques are bit-identical whether it is
+# computed alone (n = 1, `replay.replay`) or inside a stack of any size (`replay.batch`).
 
 #: MjData fields `Kinematics` reads (position and velocity stages).
 KINEMATIC_FIELDS = (
@@ -230,7 +260,7 @@ class Kinematics:
         All of them in order are the arrays themselves (not copies).
         """
         first = next(iter(arrays.values()))
-        if ids.size == first.shape[0] and np.array_equal(ids, np.arange(ids.size)):
+        if ids.size == first.shape[0]:  # sorted distinct indices (np.flatnonzero): all of them
             return cls(**{f: arrays[f] for f in KINEMATIC_FIELDS})
         return cls(**{f: arrays[f][ids] for f in KINEMATIC_FIELDS})
 
@@ -240,22 +270,6 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     acc = a[..., 0] * b[..., 0]
     for j in range(1, a.shape[-1]):
         acc = acc + a[..., j] * b[..., j]
-    return acc
-
-
-def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(n, p, q) @ (n, q, r), term by term in index order (see `_dot`)."""
-    acc = a[:, :, 0, None] * b[:, None, 0, :]
-    for j in range(1, a.shape[2]):
-        acc = acc + a[:, :, j, None] * b[:, None, j, :]
-    return acc
-
-
-def _matvec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """(n, p, q) @ (n, q), term by term in index order (see `_dot`)."""
-    acc = a[:, :, 0] * x[:, None, 0]
-    for j in range(1, a.shape[2]):
-        acc = acc + a[:, :, j] * x[:, None, j]
     return acc
 
 
@@ -277,17 +291,15 @@ class BatchComputedTorque:
         m = biped.model
         self.act = np.asarray(biped.actuated_dofs)
         self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
-        sel = np.zeros((self.act.size, biped.nv))
-        sel[np.arange(self.act.size), self.act] = 1.0
-        self._selection = np.array_equal(np.asarray(biped.actuation_matrix), sel.T)
+        self._selection = np.array_equal(np.asarray(biped.actuation_matrix), selection(biped).T)
         rows = np.repeat(np.arange(m.nv), m.M_rownnz)
         self._m_rows, self._m_cols = rows, np.asarray(m.M_colind)
         # position of each dense entry in the CSR values, nM for a structural zero
         where = np.full((m.nv, m.nv), m.nM)
         where[rows, self._m_cols] = np.arange(m.nM)
         where[self._m_cols, rows] = np.arange(m.nM)
-        a, u = self.act, self.unact
-        self._m_uu, self._m_ua, self._m_a = where[np.ix_(u, u)], where[np.ix_(u, a)], where[a]
+        self._where = where
+        self._no_row = np.zeros(biped.nv)
         # the dofs that move each body (its own and its ancestors'), for the Jacobians
         self._chain = np.zeros((m.nbody, m.nv), bool)
         for b in range(1, m.nbody):
@@ -366,68 +378,22 @@ class BatchComputedTorque:
         With ``phase_row`` the task is `ComputedTorque.phase_task` (virtual constraints on the
         phase variable), else the actuated joints' desired accelerations of
         `ComputedTorque.desired_qacc`. A simulation whose system is singular gets NaN torques.
+        The arithmetic is the compiled kernel `replay.kernels.single_support_torques`.
         """
-        g, a, u = self.gains, self.act, self.unact
-        qpos, qvel = kin.qpos, kin.qvel
-        values = np.concatenate([kin.M, np.zeros((kin.M.shape[0], 1))], axis=1)
-        h = kin.qfrc_bias - kin.qfrc_passive
-        terms = [self.site_terms(kin, s) for s in contacts]
-        jac = np.concatenate([t[0] for t in terms], axis=1) if len(terms) > 1 else terms[0][0]
-        jdq = np.concatenate([t[1] for t in terms], axis=1) if len(terms) > 1 else terms[0][1]
-        m_ua = values[:, self._m_ua]
-        j_a = jac[:, :, a]
-        sys_m = values[:, self._m_uu]  # dynamics rows of the unactuated dofs, in qacc_u
-        sys_j = jac[:, :, u]  # contact rows, in qacc_u
-        if phase_row is None:
-            # qacc_a = r: the desired accelerations of `ComputedTorque.desired_qacc`
-            p0_a = (
-                qacc_ref[:, a]
-                + g.kd * (qvel_ref[:, a] - qvel[:, a])
-                + g.kp * (qpos_ref[:, a] - qpos[:, a])
-            )
-            d1 = w = None
-        else:
-            terms_s = [(int(j), float(phase_row[j])) for j in np.flatnonzero(phase_row)]
-            s_dot_ref = _dot_sparse(qvel_ref, terms_s)[:, None]
-            s_dd_ref = _dot_sparse(qacc_ref, terms_s)[:, None]
-            d1 = qvel_ref[:, a] / s_dot_ref
-            d2 = (qacc_ref[:, a] - d1 * s_dd_ref) / s_dot_ref**2
-            s_dot = _dot_sparse(qvel, terms_s)[:, None]
-            r = (
-                d2 * s_dot**2
-                + g.kd * (d1 * s_dot - qvel[:, a])
-                + g.kp * (qpos_ref[:, a] - qpos[:, a])
-            )
-            # C qacc = r with C = S - d1 row^T: qacc_a = r + d1 s_dd with s_dd = row . qacc, so
-            # qacc_a = p0_a + d1 (w . qacc_u), w = row_u / (1 - row_a . d1)
-            row = np.asarray(phase_row, float)
-            ta = [(i, c) for i, (j, c) in enumerate((j, row[j]) for j in a) if c != 0.0]
-            tu = [(i, c) for i, (j, c) in enumerate((j, row[j]) for j in u) if c != 0.0]
-            den = 1.0 - _dot_sparse(d1, ta)
-            w = np.zeros((d1.shape[0], u.size))
-            for i, c in tu:
-                w[:, i] = c / den
-            p0_a = r + d1 * (_dot_sparse(r, ta) / den)[:, None]
-        nun, nk = u.size, jac.shape[1]
-        # the rows of the unactuated dofs' dynamics, then the contact rows: in qacc_a, then qacc_u
-        rows_a = np.concatenate([m_ua, j_a], axis=1)
-        rows_u = np.concatenate([sys_m, sys_j], axis=1)
-        if d1 is None:
-            times_p0 = _matvec(rows_a, p0_a)
-        else:
-            both = _matmul(rows_a, np.stack([d1, p0_a], axis=2))
-            times_p0 = both[:, :, 1]
-            rows_u = rows_u + both[:, :, 0, None] * w[:, None, :]
-        sys = np.zeros((qpos.shape[0], nun + nk, nun + nk))
-        sys[:, :, :nun] = rows_u
-        sys[:, :nun, nun:] = -np.swapaxes(sys_j, 1, 2)
-        rhs = np.concatenate([-h[:, u], -jdq], axis=1) - times_p0
-        sol = _solve(sys, rhs)
-        acc_u, lam = sol[:, :nun], sol[:, nun:]
-        qacc = np.zeros((qpos.shape[0], self.biped.nv))
-        qacc[:, u] = acc_u
-        qacc[:, a] = p0_a if d1 is None else p0_a + d1 * _dot(w, acc_u)[:, None]
-        return _matvec(values[:, self._m_a], qacc) + h[:, a] - _matvec(np.swapaxes(j_a, 1, 2), lam)
+        (site,) = contacts
+        sid, body, root, chain = self._site_info[site]
+        n = kin.qpos.shape[0]
+        out = np.empty((n, self.act.size))
+        phase = phase_row is not None
+        row = np.asarray(phase_row, float) if phase else self._no_row
+        kernels.single_support_torques(
+            kin.M, kin.qfrc_bias, kin.qfrc_passive, kin.cdof, kin.cdof_dot, kin.cvel,
+            kin.subtree_com, kin.site_xpos, kin.qpos, kin.qvel,
+            np.ascontiguousarray(qpos_ref), np.ascontiguousarray(qvel_ref),
+            np.ascontiguousarray(qacc_ref), self._where, self.act, self.unact, chain,
+            sid, body, root, float(self.gains.kp), float(self.gains.kd), row, phase, out,
+        )  # fmt: skip
+        return out
 
 
 def _dot_sparse(a: np.ndarray, terms: list[tuple[int, float]]) -> np.ndarray:
@@ -439,17 +405,3 @@ def _dot_sparse(a: np.ndarray, terms: list[tuple[int, float]]) -> np.ndarray:
     for j, c in terms[1:]:
         acc = acc + a[..., j] * c
     return acc
-
-
-def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solves each square system of the stack; a singular one gives NaN."""
-    try:
-        return np.linalg.solve(a, b[..., None])[..., 0]
-    except np.linalg.LinAlgError:
-        out = np.full(b.shape, np.nan)
-        for i in range(a.shape[0]):
-            try:
-                out[i] = np.linalg.solve(a[i : i + 1], b[i : i + 1, :, None])[0, :, 0]
-            except np.linalg.LinAlgError:
-                pass
-        return out
