@@ -35,6 +35,7 @@ from replay.controller import (
 from replay.feedforward import FeedforwardPD
 from replay.soft_contact import SoftContactComputedTorque
 from replay.steps import StepInfo
+from replay.wbc import SoftWholeBody, WholeBodyQP
 
 __all__ = ["ControlSet", "Controller", "Phase", "ReferenceSample", "control_group"]
 
@@ -74,7 +75,9 @@ class ControlSet:
 
     ``controller`` is ``"computed-torque"`` (the compiled kernel in point-foot single support,
     MuJoCo's soft contacts where more than one point holds under the time clock, rigid contacts
-    otherwise) or ``"feedforward"``.
+    otherwise), ``"feedforward"``, or a whole-body controller of `replay.wbc` for every phase:
+    ``"wbc"`` (the rigid-contact QP) or ``"wbc-soft"`` (floating-base tracking through MuJoCo's
+    soft contacts).
     """
 
     def __init__(self, biped: Biped, gains: Gains, *, mu: float | None, controller: str):
@@ -83,6 +86,11 @@ class ControlSet:
         self.soft = SoftContactComputedTorque(biped, gains)
         self.feedforward = FeedforwardPD(biped, gains) if controller == "feedforward" else None
         self.fast = BatchComputedTorque(biped, gains)
+        self.whole: Controller | None = None
+        if controller == "wbc":
+            self.whole = WholeBodyQP(biped, gains, mu=mu)
+        elif controller == "wbc-soft":
+            self.whole = SoftWholeBody(biped, gains)
         self.lo, self.hi = self.rigid.lo, self.rigid.hi
         self.scratch = mujoco.MjData(biped.model)
         self._chosen: dict[tuple, Controller | None] = {}
@@ -97,6 +105,8 @@ class ControlSet:
     def _select(self, phase: Phase) -> Controller | None:
         if self.feedforward is not None:
             return self.feedforward
+        if self.whole is not None:
+            return self.whole
         if self.fast.covers(phase.contacts):
             return None
         if len(phase.contacts) > 1 and phase.row is None:

@@ -32,7 +32,7 @@ from replay.steps import phase_variable
 
 __all__ = ["ReplayOptions", "ReplayResult", "Simulated", "replay", "simulate"]
 
-CONTROLLERS = ("computed-torque", "feedforward")
+CONTROLLERS = ("computed-torque", "feedforward", "wbc", "wbc-soft")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,7 +61,10 @@ class ReplayOptions:
             `replay.soft_contact.SoftContactComputedTorque`, MuJoCo's own soft contacts, on
             more than one) or ``"feedforward"`` (the reference's
             torques plus inertia-scaled PD, `replay.feedforward.FeedforwardPD`; needs a
-            reference whose ``ctrl`` holds its torques).
+            reference whose ``ctrl`` holds its torques), or a whole-body controller
+            (`replay.wbc`): ``"wbc"``, the QP over accelerations, held-contact forces and
+            torques with friction cones and contact stabilisation, or ``"wbc-soft"``, joint and
+            floating-base tracking through MuJoCo's soft contacts.
         control_every: control decimation: the controller runs every N-th physics step of a
             copy and its torques are held in between (default 1: every step; 1 is the replay
             without decimation, bit for bit). The events (touchdowns, falls, resets) are still

@@ -144,6 +144,10 @@ class WholeBodyQP:
         self.calls = 0
         self.last: dict[str, np.ndarray] = {}
 
+    def torques(self, model: mujoco.MjModel, data: mujoco.MjData, reference, phase) -> np.ndarray:
+        """`replay.control.Controller`: the controls at the reference sample and phase."""
+        return self(data, reference.qpos, reference.qvel, reference.qacc, tuple(phase.contacts))
+
     def __call__(
         self,
         data: mujoco.MjData,
@@ -297,6 +301,10 @@ class SoftWholeBody:
         data.qacc[:] = qacc
         mujoco.mj_inverseSkip(self.biped.model, data, mujoco.mjtStage.mjSTAGE_VEL, 1)
         return np.array(data.qfrc_inverse)
+
+    def torques(self, model: mujoco.MjModel, data: mujoco.MjData, reference, phase) -> np.ndarray:
+        """`replay.control.Controller`: the controls at the reference sample and phase."""
+        return self(data, reference.qpos, reference.qvel, reference.qacc, tuple(phase.contacts))
 
     def __call__(
         self,

@@ -141,3 +141,18 @@ def test_soft_whole_body_trades_joint_tracking_for_the_floating_base():
     plain = hip_acc(dataclasses.replace(default_weights(), base=0.0, trunk=0.0))
     tracked = hip_acc(dataclasses.replace(default_weights(), base=10.0, trunk=10.0))
     assert tracked > plain  # the hip is pushed up toward its reference
+
+
+@pytest.mark.parametrize("controller", ["wbc", "wbc-soft"])
+def test_the_whole_body_controllers_run_in_the_replay_engine(controller):
+    """Chosen by name, they drive every phase of a footed gait and their verdict is reported."""
+    from gait_examples import kaddar9_gait
+
+    import replay
+
+    gait = kaddar9_gait()
+    res = replay.replay(gait, steps=1, controller=controller)
+    assert res.report()["options"]["controller"] == controller
+    assert res.t.size > 10 and np.all(np.isfinite(res.ctrl))
+    lo, hi = ctrl_bounds(models.load_model(gait.model, **gait.variant))
+    assert np.all(res.ctrl >= lo) and np.all(res.ctrl <= hi)
