@@ -6,7 +6,6 @@ import math
 import shutil
 import subprocess
 import sys
-import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -302,11 +301,12 @@ def test_a_footed_run_that_falls(tmp_path):
     _assert_timelines_sorted(batches)
 
 
-def test_logging_ten_steps_takes_well_under_a_second(replay_10, ballistic_gait, tmp_path):
-    t0 = time.perf_counter()
-    rerun_log.write_rrd(replay_10, tmp_path / "run.rrd", reference=ballistic_gait.trajectory)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 1.0, f"write_rrd of {replay_10.t.size} samples took {elapsed:.2f} s"
+def test_ten_steps_are_logged_as_columns_not_per_sample(replay_10, ballistic_gait, tmp_path):
+    """Every time series goes in a few column chunks (not one log call per sample): the chunk
+    count stays far below the sample count. (Speed itself is measured by gaitsim bench.)"""
+    path = rerun_log.write_rrd(replay_10, tmp_path / "run.rrd", reference=ballistic_gait.trajectory)
+    chunks = sum(1 for _ in RrdReader(path).stream())
+    assert chunks < replay_10.t.size / 5, f"{chunks} chunks for {replay_10.t.size} samples"
 
 
 def test_the_reference_must_be_the_replayed_gait(replay_10, tmp_path):
