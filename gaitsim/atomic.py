@@ -47,7 +47,7 @@ _RANDOM = r"[a-z0-9_]{8}"  # the random part of a tempfile.mkstemp name
 
 def _stale_pattern(path: Path) -> re.Pattern[str]:
     """Matches the temporary names of writes to ``path`` (this module's and the legacy ones)."""
-    ours = rf"\.{re.escape(path.stem)}\.{_RANDOM}{re.escape(path.suffix)}"
+    ours = rf"\.{re.escape(path.stem)}\.(?:p(?P<pid>[0-9]+)\.)?{_RANDOM}{re.escape(path.suffix)}"
     legacy = rf"\.{re.escape(path.name)}\.{_RANDOM}\.tmp"  # the former trajectory writer
     return re.compile(rf"(?:{ours}|{legacy})\Z")
 
@@ -71,13 +71,29 @@ def remove_stale_temporaries(path: str | os.PathLike[str], max_age: float = STAL
     except OSError:
         return 0
     for entry in entries:
-        if not pattern.match(entry.name):
+        match = pattern.match(entry.name)
+        if not match:
             continue
+        pid = match.groupdict().get("pid")
+        orphan = pid is not None and not _alive(int(pid))
         with contextlib.suppress(OSError):  # vanished, or not ours to remove
-            if entry.is_file(follow_symlinks=False) and entry.stat().st_mtime < cutoff:
+            if entry.is_file(follow_symlinks=False) and (orphan or entry.stat().st_mtime < cutoff):
                 os.unlink(entry.path)
                 removed += 1
     return removed
+
+
+def _alive(pid: int) -> bool:
+    """True when process ``pid`` runs on this machine (or may: no permission to signal it)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True
+    return True
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -111,7 +127,9 @@ def atomic_path(path: str | os.PathLike[str], *, parents: bool = True) -> Iterat
     if parents:
         path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(path)
-    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    fd, name = tempfile.mkstemp(
+        prefix=f".{path.stem}.p{os.getpid()}.", suffix=path.suffix, dir=path.parent
+    )
     os.close(fd)
     tmp = Path(name)
     try:

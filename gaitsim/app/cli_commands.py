@@ -11,9 +11,17 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitsim.app import cli_cyclic, pipelines, plans
-from gaitsim.app.cli_common import default_of, executor_arguments, parse_range, sweep_options
+from gaitsim.app import cli_cyclic, outputs, pipelines, plans, progress
+from gaitsim.app.cli_common import (
+    default_of,
+    executor_arguments,
+    limit_text,
+    number,
+    span,
+    sweep_options,
+)
 from gaitsim.errors import ModelError, TrajectoryError
+from gaitsim.limits import LIMITS, MAX_COPIES, MAX_SWEEP_POINTS
 
 __all__ = ["add_commands", "run_demo"]
 
@@ -26,10 +34,8 @@ def _cmd_generate(args: argparse.Namespace, out) -> int:
         raise ModelError(
             f"generate ballistic needs --model aoustin7 (point feet), got {args.model!r}"
         )
-    if args.mu is not None and not (np.isfinite(args.mu) and args.mu >= 0):
-        raise ModelError(f"--mu must be a finite value >= 0, got {args.mu}")
-    if not (args.T > 0):
-        raise ModelError(f"--T must be > 0 s, got {args.T}")
+    outputs.check_outputs({"-o/--output": args.output})
+    progress.say(out, "generating the ballistic step (BVP, then the W minimisation)")
     gait = aoustin.generate_ballistic(
         params_set=args.params,
         L=args.L,
@@ -40,6 +46,7 @@ def _cmd_generate(args: argparse.Namespace, out) -> int:
         approach=args.approach,
         starts=args.starts,
     )
+    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     path = gait.trajectory.save(args.output)
     ss, ds = gait.single_support, gait.double_support
     print(
@@ -76,9 +83,8 @@ def _cmd_sweep(args: argparse.Namespace, out) -> int:
             raise ModelError(
                 f"unknown params_set {s!r} for 'aoustin7'; available: {list(params.AOUSTIN7_SETS)}"
             )
-    Ls = parse_range(args.L, name="--L")
-    Ts = parse_range(args.T, name="--T")
-    amps = parse_range(args.arm_amplitude, name="--arm-amplitude")
+    Ls, Ts, amps = args.L, args.T, args.arm_amplitude
+    _check_size(len(sets) * len(Ls) * len(Ts) * len(amps))
     options = sweep_options(args)
     plan = plans.ballistic_chains(
         sets, Ls, Ts, amps, mu=args.mu, approach=args.approach, starts=args.starts
@@ -104,12 +110,18 @@ def _cmd_sweep(args: argparse.Namespace, out) -> int:
     return 0
 
 
+def _check_size(points: int) -> None:
+    if points > MAX_SWEEP_POINTS:
+        raise ModelError(
+            f"a sweep must hold at most {MAX_SWEEP_POINTS} points, got {points}"
+            " (the product of its ranges)"
+        )
+
+
 def _cmd_sweep_arm_period(args: argparse.Namespace, out) -> int:
     from gaitsim.app import sweep
 
-    ks = parse_range(args.k, name="--k")
-    if min(ks) < 0:
-        raise ModelError(f"--k must be >= 0 N*m/rad, got {min(ks)}")
+    ks = args.k
     rows = sweep.run_sweep("arm_period", [[{"k": k}] for k in ks], **sweep_options(args))
     print(f"{'k N*m/rad':>10} {'T_o sim s':>10} {'T_o eq.22 s':>12}", file=out)
     for r in rows:
@@ -158,16 +170,6 @@ def _print_run(run, steps: int, out, *, slowmo: float = 1.0) -> int:
 def _replay_options(args: argparse.Namespace):
     import replay
 
-    if args.steps < 1:
-        raise TrajectoryError(f"--steps must be >= 1, got {args.steps}")
-    if not (np.isfinite(args.pulse_width) and args.pulse_width > 0):
-        raise TrajectoryError(f"--pulse-width must be a finite value > 0 s, got {args.pulse_width}")
-    if args.friction is not None and not (np.isfinite(args.friction) and args.friction >= 0):
-        raise TrajectoryError(f"--friction must be a finite value >= 0, got {args.friction}")
-    if not (np.isfinite(args.slowmo) and args.slowmo > 0):
-        raise TrajectoryError(
-            f"--slowmo must be a finite value > 0 (2 = half speed), got {args.slowmo}"
-        )
     return replay.ReplayOptions(
         steps=args.steps,
         reset=args.reset,
@@ -182,16 +184,24 @@ def _cmd_validate(args: argparse.Namespace, out) -> int:
     from gaitsim.trajectory import GaitTrajectory
 
     options = _replay_options(args)
+    rrd = None if args.no_rrd else (Path(args.rrd).absolute() if args.rrd else "run.rrd")
+    video = None if args.no_video else (Path(args.video).absolute() if args.video else "run.mp4")
+    pipelines.check_validate_outputs(args.out, rrd=rrd, video=video)
     trajectory = GaitTrajectory.load(args.gait)
     run = pipelines.validate(
         trajectory,
         args.out,
         options=options,
-        rrd=None if args.no_rrd else (Path(args.rrd).absolute() if args.rrd else "run.rrd"),
-        video=None if args.no_video else (Path(args.video).absolute() if args.video else "run.mp4"),
+        rrd=rrd,
+        video=video,
         slowmo=args.slowmo,
         log=out,
     )
+    if args.json:
+        from gaitsim import jsonio
+
+        print(jsonio.dumps(run.report), file=out)
+        return run.exit_code
     return _print_run(run, args.steps, out, slowmo=args.slowmo)
 
 
@@ -208,13 +218,21 @@ def _cmd_robustness(args: argparse.Namespace, out) -> int:
     from gaitsim.trajectory import GaitTrajectory
     from replay import robustness
 
-    if args.steps < 1:
-        raise TrajectoryError(f"--steps must be >= 1, got {args.steps}")
-    if args.n < 1:
-        raise TrajectoryError(f"--n must be >= 1, got {args.n}")
-    if args.workers is not None and args.workers < 1:
-        raise TrajectoryError(f"--workers must be >= 1, got {args.workers}")
-    pushes = parse_range(args.push, name="--push")
+    pushes = args.push
+    if args.n * len(pushes) > MAX_COPIES:
+        raise TrajectoryError(
+            f"--n x the --push sizes must be at most {MAX_COPIES} copies,"
+            f" got {args.n} x {len(pushes)}"
+        )
+    if not 0 <= args.push_step < args.steps:
+        raise TrajectoryError(
+            f"--push-step must be a step of the run, 0 .. {args.steps - 1} (--steps"
+            f" {args.steps}), got {args.push_step}: a push outside the run is never applied"
+        )
+    json_path = Path(args.output)
+    outputs.check_outputs(
+        {"-o/--output": json_path, "-o/--output (plot)": robustness.plot_path(json_path)}
+    )
     trajectory = GaitTrajectory.load(args.gait)
     report = robustness.robustness(
         trajectory,
@@ -245,7 +263,7 @@ def _cmd_robustness(args: argparse.Namespace, out) -> int:
         f" {report['sim_steps_per_s']:.0f} sim steps/s)",
         file=out,
     )
-    json_path, png = robustness.write_report(report, Path(args.output))
+    json_path, png = robustness.write_report(report, json_path)
     print(f"wrote {json_path} and {png}", file=out)
     return 0
 
@@ -260,9 +278,9 @@ def replay_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument(
         "--steps",
-        type=int,
+        type=number("steps", kind=int),
         default=d("steps"),
-        help="chained steps to replay (default: %(default)s)",
+        help=f"chained steps to replay, {limit_text('steps')} (default: %(default)s)",
     )
     p.add_argument(
         "--reset",
@@ -273,17 +291,18 @@ def replay_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--pulse-width",
-        type=float,
+        type=number("pulse_width"),
         default=d("pulse_width"),
         metavar="S",
-        help="width of each torque pulse of --reset pulse, s (default: %(default)s)",
+        help=f"width of each torque pulse of --reset pulse, {limit_text('pulse_width')}"
+        " (default: %(default)s)",
     )
     p.add_argument(
         "--friction",
-        type=float,
+        type=number("friction"),
         default=d("friction"),
         metavar="MU",
-        help="floor friction override (default: the model's)",
+        help=f"floor friction override, {limit_text('friction')} (default: the model's)",
     )
     p.add_argument(
         "--clock",
@@ -301,70 +320,177 @@ def replay_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def add_commands(sub: argparse._SubParsersAction) -> None:
-    """Adds ``generate``, ``sweep``, ``robustness`` and ``validate`` to the ``gaitsim`` parser."""
-    gen = sub.add_parser("generate", help="generate an optimal gait")
-    gsub = gen.add_subparsers(dest="generator", required=True)
+def _generate_parser(gsub: argparse._SubParsersAction) -> None:
     p = gsub.add_parser(
         "ballistic", help="Aoustin & Formal'skii ballistic step with impulsive double support"
     )
-    p.add_argument("--model", default="aoustin7")
-    p.add_argument("--params", default="winter", help="parameter set: winter, printed, decimal")
-    p.add_argument("--L", type=float, default=0.45, help="half-step length, m")
-    p.add_argument("--T", type=float, default=0.5, help="single-support duration, s")
-    p.add_argument("--arm-amplitude", type=float, default=36.8, help="arm amplitude a, deg")
+    p.add_argument("--model", default="aoustin7", help="model id (default: %(default)s)")
     p.add_argument(
-        "--branch", default="knee-forward", choices=["knee-forward", "knee-backward", "symmetric"]
+        "--params",
+        default="winter",
+        choices=["winter", "printed", "decimal"],
+        help="parameter set of aoustin7 (default: %(default)s)",
     )
     p.add_argument(
-        "--mu", type=float, default=None, help="friction cone on the impulsive reactions"
+        "--L",
+        type=number("L"),
+        default=0.45,
+        help=f"half-step length, {limit_text('L')} (default: %(default)s)",
     )
-    p.add_argument("--approach", action="store_true", help="landing tip must approach the floor")
-    p.add_argument("--starts", type=int, default=32, help="local solves of the W minimisation")
-    p.add_argument("-o", "--output", default="gait.npz")
+    p.add_argument(
+        "--T",
+        type=number("T"),
+        default=0.5,
+        help=f"single-support duration, {limit_text('T')} (default: %(default)s)",
+    )
+    p.add_argument(
+        "--arm-amplitude",
+        type=number("arm_amplitude_deg"),
+        default=36.8,
+        help=f"arm amplitude a, {limit_text('arm_amplitude_deg')} (default: %(default)s)",
+    )
+    p.add_argument(
+        "--branch",
+        default="knee-forward",
+        choices=["knee-forward", "knee-backward", "symmetric"],
+        help="ballistic solution branch (default: %(default)s)",
+    )
+    p.add_argument(
+        "--mu",
+        type=number("mu"),
+        default=None,
+        help=f"friction cone on the impulsive reactions, {limit_text('mu')}"
+        " (default: none, as the paper)",
+    )
+    p.add_argument(
+        "--approach", action="store_true", help="the landing tip must approach the floor"
+    )
+    p.add_argument(
+        "--starts",
+        type=number("starts", kind=int),
+        default=32,
+        help=f"local solves of the W minimisation, {limit_text('starts')} (default: %(default)s)",
+    )
+    p.add_argument("-o", "--output", default="gait.npz", help="gait file (default: %(default)s)")
     p.set_defaults(func=_cmd_generate)
-    cli_cyclic.add_generate(gsub)
 
-    sw = sub.add_parser("sweep", help="sweep a generator over parameters")
-    ssub = sw.add_subparsers(dest="generator", required=True)
+
+def _sweep_parsers(ssub: argparse._SubParsersAction) -> None:
     p = ssub.add_parser("ballistic", help="W versus arm amplitude (Aoustin Figs. 4-5)")
-    p.add_argument("--params", default="winter", help="comma list of parameter sets")
-    p.add_argument("--L", default="0.45", help="START:STOP:STEP or comma list, m")
-    p.add_argument("--T", default="0.5", help="START:STOP:STEP or comma list, s")
-    p.add_argument("--arm-amplitude", default="0:60:2", help="START:STOP:STEP or comma list, deg")
-    p.add_argument("--mu", type=float, default=None)
-    p.add_argument("--approach", action="store_true")
-    p.add_argument("--starts", type=int, default=16)
+    p.add_argument(
+        "--params", default="winter", help="comma list of parameter sets (default: %(default)s)"
+    )
+    rng = "START:STOP:STEP or comma list"
+    p.add_argument(
+        "--L",
+        type=span("L"),
+        default="0.45",
+        help=f"{rng} of half-step lengths, each {limit_text('L')} (default: %(default)s)",
+    )
+    p.add_argument(
+        "--T",
+        type=span("T"),
+        default="0.5",
+        help=f"{rng} of single-support durations, each {limit_text('T')} (default: %(default)s)",
+    )
+    p.add_argument(
+        "--arm-amplitude",
+        type=span("arm_amplitude_deg"),
+        default="0:60:2",
+        help=f"{rng} of arm amplitudes, each {limit_text('arm_amplitude_deg')}"
+        " (default: %(default)s)",
+    )
+    p.add_argument(
+        "--mu",
+        type=number("mu"),
+        default=None,
+        help=f"friction cone on the impulsive reactions, {limit_text('mu')} (default: none)",
+    )
+    p.add_argument("--approach", action="store_true", help="the landing tip approaches the floor")
+    p.add_argument(
+        "--starts",
+        type=number("starts", kind=int),
+        default=16,
+        help=f"local solves per point, {limit_text('starts')} (default: %(default)s)",
+    )
     executor_arguments(p, default_output="curves.csv")
     p.set_defaults(func=_cmd_sweep)
     p = ssub.add_parser("arm-period", help="kaddar9 arm natural period versus shoulder spring k")
-    p.add_argument("--k", default="0:10:1", help="START:STOP:STEP or comma list, N*m/rad")
+    p.add_argument(
+        "--k",
+        type=span("arm_k"),
+        default="0:10:1",
+        help=f"{rng} of shoulder springs, each {limit_text('arm_k')} (default: %(default)s)",
+    )
     executor_arguments(p, default_output="arm_period.csv")
     p.set_defaults(func=_cmd_sweep_arm_period)
-    cli_cyclic.add_sweep(ssub)
 
+
+def _opt(p: argparse.ArgumentParser, flag: str, limit: str, default, text: str, **kw) -> None:
+    kind = int if LIMITS[limit].integer else float
+    p.add_argument(
+        flag,
+        type=number(limit, kind=kind),
+        default=default,
+        help=f"{text}, {limit_text(limit)} (default: %(default)s)",
+        **kw,
+    )
+
+
+def _robustness_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "robustness",
         help="replay perturbed copies of a gait in one mujoco.batch run: survival versus push",
     )
     p.add_argument("gait", help="gait file (.npz)")
-    p.add_argument("--steps", type=int, default=5)
-    p.add_argument("--n", type=int, default=1, help="copies per push size (noise seeds 0..n-1)")
-    p.add_argument("--push", default="0:60:20", help="push impulses, START:STOP:STEP or list, N*s")
-    p.add_argument("--push-step", type=int, default=1)
-    p.add_argument("--push-phase", type=float, default=0.5)
-    p.add_argument("--mass-scale", type=float, default=1.0)
-    p.add_argument("--inertia-scale", type=float, default=1.0)
-    p.add_argument("--friction", type=float, default=None)
-    p.add_argument("--torque-limit", type=float, default=None, help="N*m")
-    p.add_argument("--qpos-noise", type=float, default=0.0, help="rad")
-    p.add_argument("--qvel-noise", type=float, default=0.0, help="rad/s")
+    _opt(p, "--steps", "steps", 5, "steps each copy must complete to survive")
+    _opt(p, "--n", "copies", 1, "copies per push size (noise seeds 0..n-1)")
     p.add_argument(
-        "--workers", type=int, default=None, help="threads of the batch (default: all cores)"
+        "--push",
+        type=span("push"),
+        default="0:60:20",
+        help=f"push impulses, START:STOP:STEP or comma list, each {limit_text('push')}"
+        " (default: %(default)s)",
     )
-    p.add_argument("-o", "--output", default="robustness.json")
+    p.add_argument(
+        "--push-step",
+        type=int,
+        default=1,
+        help="step of the push, 0 .. STEPS-1 (0: the first step; default: %(default)s)",
+    )
+    _opt(p, "--push-phase", "push_phase", 0.5, "fraction of that step at which the push acts")
+    _opt(p, "--mass-scale", "mass_scale", 1.0, "factor on the simulated link masses")
+    _opt(p, "--inertia-scale", "inertia_scale", 1.0, "factor on the simulated link inertias")
+    p.add_argument(
+        "--friction",
+        type=number("friction"),
+        default=None,
+        help=f"floor friction override, {limit_text('friction')} (default: the model's)",
+    )
+    p.add_argument(
+        "--torque-limit",
+        type=number("torque_limit"),
+        default=None,
+        help=f"actuator torque limit, {limit_text('torque_limit')} (default: the model's)",
+    )
+    _opt(p, "--qpos-noise", "qpos_noise", 0.0, "initial joint-angle noise (std)")
+    _opt(p, "--qvel-noise", "qvel_noise", 0.0, "initial joint-rate noise (std)")
+    p.add_argument(
+        "--workers",
+        type=number("workers", kind=int),
+        default=None,
+        help=f"threads of the batch, {limit_text('workers')} (default: all cores)",
+    )
+    p.add_argument(
+        "-o",
+        "--output",
+        default="robustness.json",
+        help="JSON report; the plot goes beside it as .png (default: %(default)s)",
+    )
     p.set_defaults(func=_cmd_robustness)
 
+
+def _validate_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "validate", help="replay a gait in MuJoCo and check it (exit 0 ok, 1 a check failed)"
     )
@@ -373,7 +499,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out",
         default="runs/validate",
-        help="output folder for report.json, run.rrd and run.mp4",
+        help="output folder for report.json, run.rrd and run.mp4 (default: %(default)s)",
     )
     g = p.add_mutually_exclusive_group()
     g.add_argument("--rrd", metavar="PATH", help="Rerun recording to write (default: OUT/run.rrd)")
@@ -383,9 +509,29 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--no-video", action="store_true", help="render no video")
     p.add_argument(
         "--slowmo",
-        type=float,
+        type=number("slowmo"),
         default=1.0,
         metavar="FACTOR",
-        help="the video plays FACTOR times slower than real time (default 1)",
+        help=f"the video plays FACTOR times slower than real time, {limit_text('slowmo')}"
+        " (default: %(default)s)",
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the report JSON to stdout instead of the check table",
     )
     p.set_defaults(func=_cmd_validate)
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Adds ``generate``, ``sweep``, ``robustness`` and ``validate`` to the ``gaitsim`` parser."""
+    gen = sub.add_parser("generate", help="generate an optimal gait")
+    gsub = gen.add_subparsers(dest="generator", required=True)
+    _generate_parser(gsub)
+    cli_cyclic.add_generate(gsub)
+    sw = sub.add_parser("sweep", help="sweep a generator over parameters")
+    ssub = sw.add_subparsers(dest="generator", required=True)
+    _sweep_parsers(ssub)
+    cli_cyclic.add_sweep(ssub)
+    _robustness_parser(sub)
+    _validate_parser(sub)

@@ -4,14 +4,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
+from collections.abc import Callable
 from typing import Any
 
-import numpy as np
+from gaitsim import limits
 
-from gaitsim.errors import ModelError
-
-__all__ = ["default_of", "executor_arguments", "parse_range", "sweep_options"]
+__all__ = [
+    "default_of",
+    "executor_arguments",
+    "limit_text",
+    "number",
+    "parse_range",
+    "span",
+    "sweep_options",
+]
 
 
 def default_of(cls: type, name: str) -> Any:
@@ -25,31 +31,53 @@ def default_of(cls: type, name: str) -> Any:
     raise KeyError(f"{cls.__name__} has no default for {name!r}")
 
 
-def parse_range(text: str, *, name: str) -> list[float]:
-    """Parses ``"0:60:2"`` (inclusive start:stop:step) or ``"0.45,0.5"`` into floats."""
-    try:
-        if ":" in text:
-            parts = [float(p) for p in text.split(":")]
-            if len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
-                raise ValueError
-            start, stop, step = parts
-            count = int(np.floor((stop - start) / step + 1e-9)) + 1
-            return [round(start + i * step, 12) for i in range(count)]
-        values = [float(p) for p in text.split(",") if p.strip()]
-        if not values:
-            raise ValueError
-        return values
-    except ValueError:
-        raise ModelError(
-            f"{name} must be START:STOP:STEP (STOP >= START, STEP > 0) or a comma list,"
-            f" got {text!r}"
-        ) from None
+def parse_range(text: str, *, name: str, limit: str | None = None) -> list[float]:
+    """Parses ``"0:60:2"`` (inclusive start:stop:step) or ``"0.45,0.5"`` (`gaitsim.limits`)."""
+    return limits.parse_range(text, field=name, name=limit)
+
+
+def number(limit: str, *, kind: type = float) -> Callable[[str], Any]:
+    """An argparse ``type`` that parses a number and checks it against ``LIMITS[limit]``.
+
+    A refused value is an argparse error: one line naming the option, exit 2, before any work.
+    """
+
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            what = "an integer" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        try:
+            return limits.check(limit, value, field="value")
+        except limits.LimitError as exc:
+            raise argparse.ArgumentTypeError(str(exc).removeprefix("value ")) from None
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+def span(limit: str | None) -> Callable[[str], list[float]]:
+    """An argparse ``type`` for a range option, its points checked against ``LIMITS[limit]``."""
+
+    def parse(text: str) -> list[float]:
+        try:
+            return limits.parse_range(text, field="value", name=limit)
+        except limits.LimitError as exc:
+            raise argparse.ArgumentTypeError(str(exc).removeprefix("value ")) from None
+
+    parse.__name__ = "range"
+    return parse
+
+
+def limit_text(limit: str) -> str:
+    """The interval of ``LIMITS[limit]`` for a help text, e.g. ``a finite value in (0, 3] s``."""
+    return limits.LIMITS[limit].describe().replace("%", "%%")
 
 
 def sweep_options(args: argparse.Namespace) -> dict[str, Any]:
     """The executor keyword arguments of `gaitsim.app.sweep.run_sweep` from parsed options."""
-    if args.workers is not None and args.workers < 1:
-        raise ModelError(f"--workers must be >= 1, got {args.workers}")
+    limits.check("workers", args.workers, field="--workers", optional=True)
     return {
         "out": args.output,
         "executor": args.executor,
@@ -67,26 +95,24 @@ def executor_arguments(p: argparse.ArgumentParser, *, default_output: str) -> No
         choices=["serial", "local", "dask"],
         help="where the points run (default: %(default)s)",
     )
-    p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
+    p.add_argument(
+        "--workers",
+        type=number("workers", kind=int),
+        default=None,
+        help=f"local processes, {limit_text('workers')} (default: all cores)",
+    )
     p.add_argument(
         "--address",
         default="inprocess",
-        help="dask: scheduler address, 'inprocess', or slurm:CONFIG.json (default: %(default)s)",
+        help="dask: scheduler address tcp://HOST:PORT, 'inprocess', or slurm:CONFIG.json"
+        " (default: %(default)s)",
     )
-    p.add_argument("--resume", action="store_true", help="reuse the points a previous run stored")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse the points a previous run of the same sweep stored (refused when its"
+        " parameters differ)",
+    )
     p.add_argument(
         "-o", "--output", default=default_output, help="CSV to write (default: %(default)s)"
     )
-
-
-def finite(
-    value: float | None, name: str, unit: str = "", *, low: float = -math.inf, strict: bool = False
-) -> None:
-    """Raises `ModelError` unless ``value`` is None or finite and >= ``low`` (> with strict)."""
-    if value is None:
-        return
-    ok = math.isfinite(value) and (value > low if strict else value >= low)
-    if not ok:
-        op = ">" if strict else ">="
-        bound = "" if low == -math.inf else f" {op} {low:g}"
-        raise ModelError(f"{name} must be a finite value{bound} {unit}".rstrip() + f", got {value}")

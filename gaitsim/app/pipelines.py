@@ -16,11 +16,14 @@ from typing import IO, Any
 import numpy as np
 
 from gaitsim import jsonio
+from gaitsim.app.output_set import MANIFEST
 from gaitsim.errors import GaitsimError
 from gaitsim.trajectory import GaitTrajectory
 
 __all__ = [
+    "MANIFEST",
     "ValidationRun",
+    "check_validate_outputs",
     "check_table",
     "demo",
     "replay_verdict",
@@ -69,6 +72,25 @@ def _say(log: IO[str] | None, text: str) -> None:
         print(text, file=log)
 
 
+def check_validate_outputs(
+    out_dir: str | os.PathLike[str],
+    *,
+    rrd: str | os.PathLike[str] | None = "run.rrd",
+    video: str | os.PathLike[str] | None = "run.mp4",
+) -> None:
+    """Refuses outputs of `validate` that cannot be written or collide (`outputs.OutputError`)."""
+    from gaitsim.app import outputs
+
+    out_dir = Path(out_dir)
+    files: dict[str, Any] = {"--out (its report.json)": out_dir / "report.json"}
+    files["--out (its manifest.json)"] = out_dir / MANIFEST
+    if rrd is not None:
+        files["--rrd"] = out_dir / rrd
+    if video is not None:
+        files["--video"] = out_dir / video
+    outputs.check_outputs(files, folders={"--out": out_dir})
+
+
 def validate(
     trajectory: GaitTrajectory,
     out_dir: str | os.PathLike[str],
@@ -78,8 +100,16 @@ def validate(
     video: str | os.PathLike[str] | None = "run.mp4",
     slowmo: float = 1.0,
     log: IO[str] | None = None,
+    extra: dict[str, Any] | None = None,
 ) -> ValidationRun:
-    """Replays a gait, checks it, and writes the report, the recording and the video.
+    """Replays a gait, checks it, and writes the report, the recording and the video as one set.
+
+    The outputs are checked before the replay (`check_validate_outputs`). The files inside
+    ``out_dir`` are written into a hidden staging folder there and moved into place together
+    once all are written, with ``manifest.json`` (the run id and the set's files) written last;
+    the files of the previous set that this run does not rewrite are removed first. A run
+    killed at any point leaves files of one run only (`output_set`); staging folders of killed
+    runs are removed by the next run.
 
     Args:
         trajectory: the reference gait.
@@ -87,46 +117,61 @@ def validate(
         options: `replay.ReplayOptions` (default: its defaults).
         rrd: the Rerun recording; a relative path is taken inside ``out_dir``; None: none.
         video: the video; relative paths as for ``rrd``; None: none.
-        slowmo: the video plays this many times slower than real time.
+        slowmo: the video plays this many times slower than real time (`gaitsim.limits`).
         log: stream for progress lines, or None.
+        extra: more files of the set, name inside ``out_dir`` -> writer(path) (the demo's gait).
 
     Returns:
         The `ValidationRun`.
     """
     import replay
+    from gaitsim import limits
+    from gaitsim.app import output_set, progress
 
+    limits.check("slowmo", slowmo, field="slowmo")
+    options = options or replay.ReplayOptions()
+    limits.check("steps", options.steps, field="steps")
+    check_validate_outputs(out_dir, rrd=rrd, video=video)
     out_dir = Path(out_dir)
     rrd_path = None if rrd is None else out_dir / rrd
     mp4_path = None if video is None else out_dir / video
     t0 = time.perf_counter()
-    result = replay.replay(trajectory, options=options or replay.ReplayOptions())
+    with progress.working(f"replaying {options.steps} steps in MuJoCo"):
+        result = replay.replay(trajectory, options=options)
     seconds = {"replay": time.perf_counter() - t0}
     report = result.report()
     report["wall_time"] = None  # kept out so identical inputs give identical files
-    report_path = jsonio.write_json(out_dir / "report.json", report)
     frames = 0
-    if rrd_path is not None:
-        from replay import rerun_log
+    with output_set.OutputSet(out_dir) as outset:
+        report_path = out_dir / "report.json"
+        jsonio.write_json(outset.path(report_path), report)
+        for name, writer in (extra or {}).items():
+            writer(outset.path(out_dir / name))
+        if rrd_path is not None:
+            from replay import rerun_log
 
-        t0 = time.perf_counter()
-        rerun_log.write_rrd(result, rrd_path, reference=trajectory)
-        seconds["rrd"] = time.perf_counter() - t0
-    if mp4_path is not None and result.t.size == 0:
-        _say(log, f"no video: the replay recorded no sample ({result.failure})")
-        mp4_path = None
-    elif mp4_path is not None:
-        frames, seconds["video"] = _render(result, mp4_path, slowmo, rrd_path)
+            t0 = time.perf_counter()
+            with progress.working("writing the Rerun recording"):
+                rerun_log.write_rrd(result, outset.path(rrd_path), reference=trajectory)
+            seconds["rrd"] = time.perf_counter() - t0
+        if mp4_path is not None and result.t.size == 0:
+            _say(log, f"no video: the replay recorded no sample ({result.failure})")
+            mp4_path = None
+        elif mp4_path is not None:
+            frames, seconds["video"] = _render(result, outset.path(mp4_path), slowmo, rrd_path)
     return ValidationRun(result, report, report_path, rrd_path, mp4_path, frames, seconds)
 
 
 def _render(result: Any, path: Path, slowmo: float, rrd: Path | None) -> tuple[int, float]:
     from mujoco import FatalError
 
+    from gaitsim.app import progress
     from replay import video
 
     t0 = time.perf_counter()
     try:
-        video.render_video(result, path, slowmo=slowmo)
+        with progress.working("rendering the video"):
+            video.render_video(result, path, slowmo=slowmo)
     except (FatalError, ImportError, OSError, RuntimeError) as exc:  # no OpenGL, no ffmpeg
         where = f"; {rrd} is written" if rrd is not None else ""
         raise GaitsimError(
@@ -173,21 +218,29 @@ def demo(
         f" T = {DEMO['T']} s, a = {DEMO['arm_amplitude_deg']} deg, impulsive reactions within"
         f" the floor's mu = {mu:g}",
     )
-    gait = aoustin.generate_ballistic(
-        L=DEMO["L"],
-        T=DEMO["T"],
-        arm_amplitude=float(np.radians(DEMO["arm_amplitude_deg"])),
-        mu=mu,
-        starts=DEMO["starts"],
-    )
-    gait.trajectory.save(out_dir / "gait.npz")
+    from gaitsim.app import progress
+
+    check_validate_outputs(out_dir)
+    with progress.working("generating the ballistic gait"):
+        gait = aoustin.generate_ballistic(
+            L=DEMO["L"],
+            T=DEMO["T"],
+            arm_amplitude=float(np.radians(DEMO["arm_amplitude_deg"])),
+            mu=mu,
+            starts=DEMO["starts"],
+        )
     _say(
         log,
         f"generated in {gait.report['wall_time']:.1f} s: W = {gait.double_support.W:.3f} J,"
         f" BVP residual {gait.single_support.residual:.1e} rad; replaying {DEMO['steps']}"
         " steps in MuJoCo",
     )
-    return validate(gait.trajectory, out_dir, options=replay.ReplayOptions(steps=DEMO["steps"]))
+    return validate(
+        gait.trajectory,
+        out_dir,
+        options=replay.ReplayOptions(steps=DEMO["steps"]),
+        extra={"gait.npz": gait.trajectory.save},
+    )
 
 
 def replay_verdict(
