@@ -1,7 +1,5 @@
 """``python -m gaitsim``: same as the ``gaitsim`` console script."""
 
-import sys
+from gaitsim.app.cli import main_entry
 
-from gaitsim.app.cli import main
-
-sys.exit(main())
+main_entry()

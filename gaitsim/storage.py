@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -73,6 +74,8 @@ HEADER_KEYS = (
     "provenance",
 )
 _MAX_MEMBER_BYTES = 1 << 30  # largest uncompressed npz member accepted, bytes
+MAX_TOTAL_BYTES = 2 << 30  # largest uncompressed archive accepted (all members), bytes
+_KNOWN = re.compile(r"(header|t|qpos|qvel|qacc|ctrl|contact_force/[^/]+|event/[0-9]+/[^/]+)\.npy\Z")
 _ZIP_MAGIC = b"PK\x03\x04"
 _NPY_MAGIC = b"\x93NUMPY"
 
@@ -146,8 +149,12 @@ def _peek_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> None:
 def read_npz(path: Path) -> dict[str, np.ndarray]:
     """Returns the arrays of an ``.npz`` file (header included), read without unpickling.
 
-    Every member is checked before it is read: ``.npy`` only, no duplicates, no object dtype,
-    at most `_MAX_MEMBER_BYTES` uncompressed, a declared size that fits the member.
+    Every member is checked before any is decompressed, from the zip directory alone: a name
+    of the trajectory format (header, the core arrays, ``contact_force/<site>``,
+    ``event/<i>/<key>``; anything else is refused unread), no duplicates, at most
+    `_MAX_MEMBER_BYTES` uncompressed each and `MAX_TOTAL_BYTES` all together (a small archive
+    of huge zero-filled members is refused in milliseconds). Then each ``.npy`` header is read:
+    no object dtype, a declared size that fits the member.
     """
     try:
         with open(path, "rb") as f:
@@ -179,6 +186,16 @@ def read_npz(path: Path) -> dict[str, np.ndarray]:
                     raise TrajectoryError(f"archive member {name!r} appears more than once")
                 if not name.endswith(".npy"):
                     raise TrajectoryError(f"archive member {name!r} is not an .npy array")
+                if not _KNOWN.match(name):
+                    raise TrajectoryError(
+                        f"archive member {name!r} is not part of a gaitsim trajectory (expected"
+                        " header, t, qpos, qvel, qacc, ctrl, contact_force/SITE, event/I/KEY)"
+                    )
+            total = sum(i.file_size for i in infos)
+            if total > MAX_TOTAL_BYTES:
+                raise TrajectoryError(
+                    f"archive holds {total} bytes uncompressed; the limit is {MAX_TOTAL_BYTES}"
+                )
             for info in infos:
                 if info.file_size > _MAX_MEMBER_BYTES:
                     raise TrajectoryError(

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from gaitsim import jsonio
+from gaitsim import jsonio, limits
 from gaitsim.atomic import atomic_path
 from gaitsim.errors import TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
@@ -34,7 +34,7 @@ from replay.batch import replay_batch
 from replay.perturb import Perturbation
 from replay.sim import replay
 
-__all__ = ["robustness", "run_copy", "write_report"]
+__all__ = ["plot_path", "robustness", "run_copy", "write_report"]
 
 
 def run_copy(
@@ -50,6 +50,37 @@ def run_copy(
         "failed_checks": sorted({c.name for c in res.failed_checks() if c.source == "simulation"}),
         "perturbation": dataclasses.asdict(perturbation),
     }
+
+
+def _check_arguments(**kw: Any) -> None:
+    """The limits of `gaitsim.limits`, and a push step inside the run (else it never applies)."""
+    steps, n, pushes = kw["steps"], kw["n"], kw["pushes"]
+    limits.check("steps", steps, field="steps")
+    limits.check("copies", n, field="n")
+    limits.check("workers", kw["workers"], field="workers", optional=True)
+    if isinstance(pushes, str) or not len(pushes):
+        raise TrajectoryError("pushes must hold at least one push impulse, N*s")
+    if n * len(pushes) > limits.MAX_COPIES:
+        raise TrajectoryError(
+            f"n x len(pushes) must be at most {limits.MAX_COPIES} copies, got {n} x {len(pushes)}"
+        )
+    for push in pushes:
+        limits.check("push", push, field="push")
+    ps = kw["push_step"]
+    if isinstance(ps, bool) or not isinstance(ps, int | np.integer) or not 0 <= ps < steps:
+        raise TrajectoryError(
+            f"push_step must be a step of the run, 0 .. {steps - 1} (steps {steps}), got {ps!r}:"
+            " a push outside the run is never applied"
+        )
+    for name in ("push_phase", "mass_scale", "inertia_scale", "qpos_noise", "qvel_noise"):
+        limits.check(name, kw[name], field=name)
+    limits.check("friction", kw["friction"], field="friction", optional=True)
+    limits.check("torque_limit", kw["torque_limit"], field="torque_limit", optional=True)
+
+
+def plot_path(path: str | os.PathLike[str]) -> Path:
+    """The survival plot written beside the JSON report ``path`` (its suffix replaced by .png)."""
+    return Path(path).with_suffix(".png")
 
 
 def robustness(
@@ -75,8 +106,9 @@ def robustness(
         steps: steps each copy must complete to survive.
         pushes: horizontal push impulses to try, N*s.
         n: copies per push size; copy i uses noise seed i (the same seeds for every size).
-        push_step: step of the push.
-        push_phase: fraction of that step at which the push is applied.
+        push_step: step of the push, 0 .. ``steps`` - 1 (a push outside the run is refused: it
+            would never be applied, and the copies would be reported as surviving it).
+        push_phase: fraction of that step at which the push is applied, in [0, 1).
         mass_scale: factor on the simulated link masses.
         inertia_scale: factor on the simulated link inertias.
         friction: floor friction override, or None.
@@ -85,18 +117,28 @@ def robustness(
         qvel_noise: initial joint-rate noise, rad/s.
         workers: threads of the batch (default: the machine's cores).
 
+    Raises:
+        TrajectoryError: a number outside its `gaitsim.limits` limit or a push step outside
+            the run (checked before any replay).
+
     Returns:
         The report: per push size the survival rate, mean steps survived and the failing checks,
         the largest push every copy survived, and the timing.
     """
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise TrajectoryError(f"n must be an integer >= 1, got {n!r}")
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1
-    ):
-        raise TrajectoryError(f"workers must be an integer >= 1, got {workers!r}")
-    if not len(pushes):
-        raise TrajectoryError("pushes must hold at least one push impulse")
+    _check_arguments(
+        steps=steps,
+        pushes=pushes,
+        n=n,
+        push_step=push_step,
+        push_phase=push_phase,
+        mass_scale=mass_scale,
+        inertia_scale=inertia_scale,
+        friction=friction,
+        torque_limit=torque_limit,
+        qpos_noise=qpos_noise,
+        qvel_noise=qvel_noise,
+        workers=workers,
+    )
     t0 = time.perf_counter()
     jobs = []
     for push in pushes:
@@ -179,8 +221,12 @@ def write_report(report: dict[str, Any], path: str | os.PathLike[str]) -> tuple[
     import matplotlib.pyplot as plt
 
     path = Path(path)
+    png = plot_path(path)
+    if png.absolute() == path.absolute():
+        raise TrajectoryError(
+            f"the report {str(path)!r} and its plot would be the same file: name it .json"
+        )
     jsonio.write_json(path, report)
-    png = path.with_suffix(".png")
     fig, ax1 = plt.subplots(figsize=(6, 4))
     x = [c["push_impulse"] for c in report["curve"]]
     ax1.plot(x, [c["survival_rate"] for c in report["curve"]], "o-", label="survival rate")

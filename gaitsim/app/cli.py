@@ -147,14 +147,20 @@ def _parse_phase(item: str) -> Any:
         start, end = float(t0), float(t1)
     except ValueError:
         raise TrajectoryError(f"--phase times must be numbers in s, got {item!r}") from None
+    from gaitsim import limits
+
+    limits.check("phase_time", start, field="--phase T0")
+    limits.check("phase_time", end, field="--phase T1")
     return Phase(start, end, kind, tuple(s.strip() for s in sites.split(",")))
 
 
 def _cmd_import(args: argparse.Namespace, out) -> int:
     from gaitsim import importers
+    from gaitsim.app import outputs
     from gaitsim.trajectory import Cyclic
 
     phases = [_parse_phase(p) for p in args.phase] or None
+    outputs.check_outputs({"-o/--output": args.output})
     traj = importers.import_file(
         args.file,
         model=args.model,
@@ -226,10 +232,22 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--debug", action="store_true", help="print the full traceback of an internal error"
     )
+    parser.add_argument(
+        "--quiet",
+        "-q",
+        action="store_true",
+        help="no progress display and no informational lines; the verdict line and errors stay",
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("models", help="list the biped models and their variants")
-    p.add_argument("action", nargs="?", choices=["list", "show"], default="list")
-    p.add_argument("name", nargs="?", help="model id for 'show'")
+    p.add_argument(
+        "action",
+        nargs="?",
+        choices=["list", "show"],
+        default="list",
+        help="list every model, or show one (default: %(default)s)",
+    )
+    p.add_argument("name", nargs="?", help="model id for 'show', e.g. aoustin7")
     p.add_argument(
         "--variant",
         action="append",
@@ -239,21 +257,32 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_models)
     p = sub.add_parser(
-        "demo", help="run the embedded default job (generate, replay 10 steps, check)"
+        "demo",
+        help="run the embedded default job (generate, replay 10 steps, check)",
+        description="Generates the optimal ballistic gait of aoustin7 (winter set, L = 0.45 m,"
+        " T = 0.5 s, arm amplitude 36.8 deg, impulsive reactions within the floor's friction),"
+        " replays 10 steps in MuJoCo and checks them; writes runs/demo/ (gait.npz, report.json,"
+        " run.rrd, run.mp4, manifest.json). Takes no options. Exit 0 when every check holds,"
+        " 1 when one fails.",
     )
     p.set_defaults(func=_cmd_demo)
     p = sub.add_parser("bench", help="benchmarks as ratios measured in one run")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--quick", action="store_true", help="fewer repeats and a smaller sweep")
+    p.add_argument(
+        "--json", action="store_true", help="print the report as JSON (default: a table)"
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="fewer repeats and a smaller sweep (default: off)"
+    )
     p.set_defaults(func=_cmd_bench)
     from gaitsim.app import cli_roussel
     from gaitsim.app.cli_commands import add_commands
+    from gaitsim.app.cli_common import limit_text, number
 
     add_commands(sub)
     cli_roussel.add_commands(sub)
     p = sub.add_parser("import", help="import a CSV or MATLAB .mat gait as a trajectory .npz")
     p.add_argument("file", help="a .csv or .mat file")
-    p.add_argument("--model", required=True, help="model id, e.g. aoustin7")
+    p.add_argument("--model", required=True, help="model id, e.g. aoustin7 (required)")
     p.add_argument(
         "--variant",
         action="append",
@@ -262,9 +291,15 @@ def _build_parser() -> argparse.ArgumentParser:
         help="variant option, repeatable",
     )
     p.add_argument(
-        "--units", choices=["rad", "deg"], help="angle units (else the file's declaration)"
+        "--units",
+        choices=["rad", "deg"],
+        help="angle units (default: the file's declaration)",
     )
-    p.add_argument("--stance", choices=["left", "right"], help="stance leg of paper coordinates")
+    p.add_argument(
+        "--stance",
+        choices=["left", "right"],
+        help="stance leg of paper coordinates (default: the file's or the model's)",
+    )
     p.add_argument(
         "--phase",
         action="append",
@@ -273,9 +308,15 @@ def _build_parser() -> argparse.ArgumentParser:
         help="phase of the schedule, repeatable (default: one single_support phase)",
     )
     p.add_argument(
-        "--advance-x", type=float, metavar="M", help="chain steps: mirror and advance rootx by M"
+        "--advance-x",
+        type=number("advance_x"),
+        metavar="M",
+        help=f"chain steps: mirror and advance rootx by M, {limit_text('advance_x')}"
+        " (default: a single step)",
     )
-    p.add_argument("-o", "--output", required=True, help="trajectory file to write (.npz)")
+    p.add_argument(
+        "-o", "--output", required=True, help="trajectory file to write (.npz, required)"
+    )
     p.set_defaults(func=_cmd_import)
     p = sub.add_parser("inspect", help="summarise a trajectory .npz file")
     p.add_argument("file", help="a trajectory .npz file")
@@ -289,11 +330,15 @@ def main(argv: Sequence[str] | None = None, *, out=None) -> int:
     Argument errors exit 2 through argparse (`SystemExit`), as ``--help`` and ``--version``
     exit 0.
     """
+    from gaitsim.app import progress
+
     out = out or sys.stdout
     parser = _build_parser()
     args = parser.parse_args(argv)
+    progress.set_quiet(args.quiet)
+    stream = progress.Quiet(out) if args.quiet else out
     try:
-        return args.func(args, out)
+        return args.func(args, stream)
     except GaitsimError as exc:
         print(f"gaitsim: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -309,6 +354,8 @@ def main(argv: Sequence[str] | None = None, *, out=None) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERNAL
+    finally:
+        progress.set_quiet(False)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -316,10 +363,25 @@ def _one_line(exc: BaseException) -> str:
     return text[:500] if text else type(exc).__name__
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
-
-
 def main_entry() -> None:
-    """Console-script entry point: ``gaitsim``."""
-    sys.exit(main())
+    """Console-script entry point: ``gaitsim``.
+
+    After Ctrl-C (exit 130) the process ends at once (`os._exit` once the streams are flushed):
+    no worker thread of a library (a Dask in-process cluster) can keep it alive.
+    """
+    import os
+
+    try:
+        code = main()
+    except KeyboardInterrupt:  # a second Ctrl-C while the first one is handled
+        print("gaitsim: interrupted", file=sys.stderr)
+        code = EXIT_INTERRUPTED
+    if code == EXIT_INTERRUPTED:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main_entry()

@@ -134,22 +134,28 @@ def _cmd_sweep_arm_period(args: argparse.Namespace, out) -> int:
 
 
 # --- validate -----------------------------------------------------------------------------------
-def _print_run(run, steps: int, out, *, slowmo: float = 1.0) -> int:
+def _print_run(run, steps: int, out, *, slowmo: float = 1.0, trajectory=None) -> int:
     """Prints the check table and the verdict of a `pipelines.ValidationRun`; its exit code."""
     result, report = run.result, run.report
     print(pipelines.check_table(result), file=out)
-    rms = np.degrees(report["tracking"]["rms_rad"])
-    print(
-        f"\n{result.steps_completed}/{steps} steps, tracking RMS {rms:.3f} deg, "
+    note = pipelines.reset_note(result, trajectory)
+    if note:
+        print(note, file=out)
+    if result.t.size:
+        tracking = f"tracking RMS {np.degrees(report['tracking']['rms_rad']):.3f} deg"
+    else:
+        tracking = "no sample recorded (no tracking error)"
+    progress.verdict(
+        out,
+        f"\n{result.steps_completed}/{steps} steps, {tracking}, "
         f"{'PASSED' if result.passed else 'FAILED'}",
-        file=out,
     )
     if not result.passed:
-        print(
+        progress.verdict(
+            out,
             "failed: "
-            + ", ".join(report["failed"])
+            + ", ".join(dict.fromkeys(report["failed"]))
             + (f"; {result.failure}" if result.failure else ""),
-            file=out,
         )
     print(f"wrote {run.report_path}", file=out)
     if run.rrd is not None:
@@ -202,7 +208,7 @@ def _cmd_validate(args: argparse.Namespace, out) -> int:
 
         print(jsonio.dumps(run.report), file=out)
         return run.exit_code
-    return _print_run(run, args.steps, out, slowmo=args.slowmo)
+    return _print_run(run, args.steps, out, slowmo=args.slowmo, trajectory=trajectory)
 
 
 def run_demo(out) -> int:

@@ -12,14 +12,22 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Mapping
+from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 
 from gaitsim import jsonio, pendulum
 from gaitsim.app import plans
-from gaitsim.app.cli_common import executor_arguments, parse_range, sweep_options
+from gaitsim.app.cli_common import (
+    executor_arguments,
+    limit_text,
+    number,
+    parse_range,
+    sweep_options,
+)
 from gaitsim.errors import ModelError
+from gaitsim.limits import LIMITS, MAX_SWEEP_POINTS
 
 __all__ = ["add_generate", "add_sweep"]
 
@@ -27,23 +35,9 @@ ARMS = ("active", "bound", "passive")
 PAPER_TOP_SPEED = {"arms": 2.1, "bound": 1.65}  # m/s, the paper's highest speeds (§4)
 
 
-def _positive(value: float | None, name: str, unit: str, *, zero: bool = False) -> None:
-    if value is None:
-        return
-    ok = np.isfinite(value) and (value >= 0 if zero else value > 0)
-    if not ok:
-        raise ModelError(
-            f"{name} must be a finite value {'>=' if zero else '>'} 0 {unit}, got {value}"
-        )
-
-
 def _check_common(args: argparse.Namespace) -> None:
     if args.model != "kaddar9":
         raise ModelError(f"cyclic gaits need --model kaddar9 (feet, arms), got {args.model!r}")
-    _positive(args.mu, "--mu", "", zero=True)
-    _positive(args.arm_limit, "--arm-limit", "deg")
-    if args.maxiter < 0:
-        raise ModelError(f"--maxiter must be >= 0 (0: no optimisation), got {args.maxiter}")
 
 
 # --- generate cyclic -----------------------------------------------------------------------------
@@ -51,14 +45,11 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
     from gaitsim.gaits import cyclic
 
     _check_common(args)
-    _positive(args.speed, "--speed", "m/s")
-    _positive(args.k, "--k", "N*m/rad", zero=True)
-    _positive(args.torque_limit, "--torque-limit", "N*m")
-    _positive(args.velocity_limit, "--velocity-limit", "rad/s")
     if args.arms == "bound" and args.k:
         raise ModelError("--arms bound has no shoulder joints: --k needs --arms active or passive")
-    if args.refine < 1:
-        raise ModelError(f"--refine must be >= 1, got {args.refine}")
+    from gaitsim.app import outputs, progress
+
+    outputs.check_outputs({"-o/--output": args.output, "--report": args.report})
     problem = cyclic.problem_for(
         args.arms,
         speed=args.speed,
@@ -68,8 +59,10 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
         torque_limit=args.torque_limit,
         velocity_limit=args.velocity_limit,
     )
-    gait = cyclic.optimize(problem, maxiter=args.maxiter)  # maxiter 0: the start, evaluated
-    traj = gait.trajectory(refine=args.refine)
+    with progress.working(f"optimising the cyclic step (SLSQP, at most {args.maxiter} iterations)"):
+        gait = cyclic.optimize(problem, maxiter=args.maxiter)  # maxiter 0: the start, evaluated
+        traj = gait.trajectory(refine=args.refine)
+    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     path = traj.save(args.output)
     prov = traj.provenance
     fine = prov.solver["fine_check"]
@@ -125,19 +118,22 @@ def _cmd_sweep(args: argparse.Namespace, out: IO[str]) -> int:
     bad = [a for a in arms if a not in ARMS]
     if bad or not arms:
         raise ModelError(f"--arms must be a comma list of {list(ARMS)}, got {args.arms!r}")
-    if args.replay_steps < 0:
-        raise ModelError(f"--replay-steps must be >= 0 (0: no replay), got {args.replay_steps}")
     k_scan = args.k_scan is not None
     if k_scan and args.k is not None:
         raise ModelError("give either --k (chains along speed) or --k-scan (a chain along k)")
     ks = parse_range(
-        args.k_scan if k_scan else (args.k or "0"), name="--k-scan" if k_scan else "--k"
+        args.k_scan if k_scan else (args.k or "0"),
+        name="--k-scan" if k_scan else "--k",
+        limit="k",
     )
-    speeds = parse_range(args.speeds or ("1.0" if k_scan else "0.6:2.2:0.1"), name="--speeds")
-    if min(ks) < 0 or not all(np.isfinite(ks)):
-        raise ModelError(f"k must be finite values >= 0 N*m/rad, got {min(ks)}")
-    if min(speeds) <= 0 or not all(np.isfinite(speeds)):
-        raise ModelError(f"--speeds must be finite values > 0 m/s, got {min(speeds)}")
+    speeds = parse_range(
+        args.speeds or ("1.0" if k_scan else "0.6:2.2:0.1"), name="--speeds", limit="speed"
+    )
+    if len(arms) * len(ks) * len(speeds) > MAX_SWEEP_POINTS:
+        raise ModelError(
+            f"a sweep must hold at most {MAX_SWEEP_POINTS} points,"
+            f" got {len(arms) * len(ks) * len(speeds)}"
+        )
     if k_scan and len(speeds) != 1:
         raise ModelError(f"--k-scan runs at a single speed, got --speeds {args.speeds!r}")
     if k_scan and "bound" in arms:
@@ -148,10 +144,6 @@ def _cmd_sweep(args: argparse.Namespace, out: IO[str]) -> int:
         print("note: bound arms have no shoulder spring; bound runs at k = 0 only", file=out)
     extra = {"mu": args.mu, "arm_limit_deg": args.arm_limit, "maxiter": args.maxiter}
     extra["replay_steps"] = args.replay_steps
-    from gaitsim.gaits.cyclic import STARTS
-
-    if not 1 <= args.starts <= len(STARTS):
-        raise ModelError(f"--starts must lie in [1, {len(STARTS)}], got {args.starts}")
     if args.starts > 1:  # points of earlier sweeps (one start) keep their keys
         extra["starts"] = args.starts
     plan = plans.cyclic_chains(arms, ks, speeds, k_scan=k_scan, **extra)
@@ -250,16 +242,22 @@ def _resonances(rows: list[dict[str, Any]], ks: list[float], out: IO[str]) -> No
 
 
 # --- wiring --------------------------------------------------------------------------------------
-def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", default="kaddar9")
-    p.add_argument("--mu", type=float, default=0.7, help="friction coefficient of the floor")
-    p.add_argument("--arm-limit", type=float, default=60.0, help="max |q6|, |q7|, deg")
+def _opt(p: argparse.ArgumentParser, flag: str, limit: str, default: Any, text: str) -> None:
+    kind = int if LIMITS[limit].integer else float
+    shown = "none" if default is None else "%(default)s"
     p.add_argument(
-        "--maxiter",
-        type=int,
-        default=200,
-        help="SLSQP iterations (0: evaluate the initial guess only)",
+        flag,
+        type=number(limit, kind=kind),
+        default=default,
+        help=f"{text}, {limit_text(limit)} (default: {shown})",
     )
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", default="kaddar9", help="model id (default: %(default)s)")
+    _opt(p, "--mu", "mu", 0.7, "friction coefficient of the floor")
+    _opt(p, "--arm-limit", "arm_limit_deg", 60.0, "max |q6|, |q7|")
+    _opt(p, "--maxiter", "maxiter", 200, "SLSQP iterations (0: evaluate the initial guess only)")
 
 
 def add_generate(gsub: argparse._SubParsersAction) -> None:
@@ -268,14 +266,16 @@ def add_generate(gsub: argparse._SubParsersAction) -> None:
         "cyclic", help="Kaddar et al. 2015 optimal cyclic kaddar9 step (C_Gamma, arm modes)"
     )
     _common(p)
-    p.add_argument("--arms", default="active", choices=list(ARMS))
-    p.add_argument("--k", type=float, default=0.0, help="shoulder spring, N*m/rad")
-    p.add_argument("--speed", type=float, default=1.0, help="walking speed V, m/s")
-    p.add_argument("--torque-limit", type=float, default=None, help="N*m")
-    p.add_argument("--velocity-limit", type=float, default=None, help="rad/s")
-    p.add_argument("--refine", type=int, default=10, help="fine-grid factor of the output")
-    p.add_argument("--report", default=None, help="JSON report file")
-    p.add_argument("-o", "--output", default="gait.npz")
+    p.add_argument(
+        "--arms", default="active", choices=list(ARMS), help="arm mode (default: %(default)s)"
+    )
+    _opt(p, "--k", "k", 0.0, "shoulder spring")
+    _opt(p, "--speed", "speed", 1.0, "walking speed V")
+    _opt(p, "--torque-limit", "torque_limit", None, "actuator torque bound of the optimisation")
+    _opt(p, "--velocity-limit", "velocity_limit", None, "joint-rate bound of the optimisation")
+    _opt(p, "--refine", "refine", 10, "fine-grid factor of the output")
+    p.add_argument("--report", default=None, help="JSON report file (default: none)")
+    p.add_argument("-o", "--output", default="gait.npz", help="gait file (default: %(default)s)")
     p.set_defaults(func=_cmd_generate)
 
 
@@ -285,24 +285,34 @@ def add_sweep(ssub: argparse._SubParsersAction) -> None:
         "cyclic", help="C_Gamma versus speed per arm mode, or versus k (Kaddar Figs. 6, 12, 13, 18)"
     )
     _common(p)
-    p.add_argument("--arms", default="bound,active,passive", help="comma list of arm modes")
-    p.add_argument("--k", default=None, help="START:STOP:STEP or comma list, N*m/rad (default 0)")
     p.add_argument(
-        "--speeds", default=None, help="START:STOP:STEP or comma list, m/s (default 0.6:2.2:0.1)"
+        "--arms",
+        default="bound,active,passive",
+        help="comma list of arm modes (default: %(default)s)",
+    )
+    p.add_argument(
+        "--k",
+        default=None,
+        help=f"START:STOP:STEP or comma list, each {limit_text('k')} (default: 0)",
+    )
+    p.add_argument(
+        "--speeds",
+        default=None,
+        help=f"START:STOP:STEP or comma list, each {limit_text('speed')} (default: 0.6:2.2:0.1)",
     )
     p.add_argument(
         "--k-scan",
         default=None,
-        help="a chain along k at the single --speeds value (default 1.0), e.g. 0:20:0.5 (Fig. 12)",
+        help="a chain along k at the single --speeds value (default 1.0), e.g. 0:20:0.5 (Fig. 12)"
+        " (default: none)",
     )
-    p.add_argument(
-        "--replay-steps", type=int, default=10, help="MuJoCo replay steps per point (0: none)"
-    )
-    p.add_argument(
+    _opt(p, "--replay-steps", "replay_steps", 10, "MuJoCo replay steps per point (0: none)")
+    _opt(
+        p,
         "--starts",
-        type=int,
-        default=1,
-        help="cold starts per point beside the chain's warm start (other step lengths and arm"
+        "cyclic_starts",
+        1,
+        "cold starts per point beside the chain's warm start (other step lengths and arm"
         " phases, the best kept; 1: a cold start only when the warm one ends infeasible)",
     )
     executor_arguments(p, default_output="cyclic.csv")

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import IO
+from typing import IO, Any
 
 from gaitsim import jsonio
-from gaitsim.app import pipelines
+from gaitsim.app import outputs, pipelines
+from gaitsim.app.cli_common import limit_text, number
 from gaitsim.errors import ModelError
 from gaitsim.gaits import roussel
+from gaitsim.limits import LIMITS
 
 __all__ = ["add_commands"]
 
@@ -26,6 +28,7 @@ def _problem(args: argparse.Namespace) -> roussel.Problem:
 def _cmd_compare(args: argparse.Namespace, out: IO[str] | None = None) -> int:
     if args.model != "roussel4":
         raise ModelError(f"--model must be 'roussel4' for compare-methods, got {args.model!r}")
+    outputs.check_outputs({"-o/--output": args.output})
     rows = roussel.compare_methods(
         dynamics=args.dynamics,
         quick=args.quick,
@@ -45,6 +48,7 @@ def _cmd_compare(args: argparse.Namespace, out: IO[str] | None = None) -> int:
 
 
 def _cmd_generate(args: argparse.Namespace, out: IO[str] | None = None) -> int:
+    outputs.check_outputs({"-o/--output": args.output, "--report": args.report})
     traj, rep = roussel.generate(
         args.method,
         dynamics=args.dynamics,
@@ -72,11 +76,26 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str] | None = None) -> int:
     return 0
 
 
+def _opt(p: argparse.ArgumentParser, flag: str, limit: str, default: Any, text: str) -> None:
+    kind = int if LIMITS[limit].integer else float
+    p.add_argument(
+        flag,
+        type=number(limit, kind=kind),
+        default=default,
+        help=f"{text}, {limit_text(limit)} (default: %(default)s)",
+    )
+
+
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--dynamics", default="simplified", choices=["simplified", "full"])
-    p.add_argument("--S", type=float, default=0.6, help="step length, m")
-    p.add_argument("--T", type=float, default=1.0, help="single-support duration, s")
-    p.add_argument("--knee-bend", type=float, default=0.25, help="boundary knee flexion, rad")
+    p.add_argument(
+        "--dynamics",
+        default="simplified",
+        choices=["simplified", "full"],
+        help="the paper's simplified dynamics or the full model's (default: %(default)s)",
+    )
+    _opt(p, "--S", "S", 0.6, "step length")
+    _opt(p, "--T", "roussel_T", 1.0, "single-support duration")
+    _opt(p, "--knee-bend", "knee_bend", 0.25, "boundary knee flexion")
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -84,17 +103,21 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "compare-methods", help="Roussel et al. Table I: PCTC vs polynomial vs Fourier"
     )
-    p.add_argument("--model", default="roussel4")
+    p.add_argument("--model", default="roussel4", help="model id (default: %(default)s)")
     _common(p)
-    p.add_argument("--quick", action="store_true", help="small iteration limits (not converged)")
-    p.add_argument("--no-replay", action="store_true", help="skip the MuJoCo physics verdict")
+    p.add_argument(
+        "--quick", action="store_true", help="small iteration limits (not converged; default: off)"
+    )
+    p.add_argument(
+        "--no-replay", action="store_true", help="skip the MuJoCo physics verdict (default: off)"
+    )
     p.add_argument(
         "--integrator",
         default=None,
         choices=list(roussel.INTEGRATORS),
         help="PCTC integrator (default: euler for simplified, rk4 for full dynamics)",
     )
-    p.add_argument("-o", "--output", default=None, help="CSV table")
+    p.add_argument("-o", "--output", default=None, help="CSV table (default: none)")
     p.set_defaults(func=_cmd_compare)
 
     gen = sub.add_parser("generate-roussel", help="one energy-optimal roussel4 step")
@@ -106,13 +129,20 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     ):
         q = gsub.add_parser(method, help=text)
         _common(q)
-        q.add_argument("--N", type=int, default=10, help="PCTC intervals")
-        q.add_argument("--integrator", default="euler", choices=list(roussel.INTEGRATORS))
-        q.add_argument("--substeps", type=int, default=4, help="RK4 substeps per interval")
-        q.add_argument("--m", type=int, default=5, help="polynomial order")
-        q.add_argument("--K", type=int, default=4, help="Fourier harmonics")
-        q.add_argument("--maxiter", type=int, default=300)
-        q.add_argument("--replay", action="store_true", help="replay in MuJoCo")
-        q.add_argument("--report", default=None, help="JSON report file")
-        q.add_argument("-o", "--output", default=f"{method}.npz")
+        _opt(q, "--N", "N", 10, "PCTC intervals")
+        q.add_argument(
+            "--integrator",
+            default="euler",
+            choices=list(roussel.INTEGRATORS),
+            help="PCTC integrator (default: %(default)s)",
+        )
+        _opt(q, "--substeps", "substeps", 4, "RK4 substeps per interval")
+        _opt(q, "--m", "m", 5, "polynomial order")
+        _opt(q, "--K", "K", 4, "Fourier harmonics")
+        _opt(q, "--maxiter", "maxiter", 300, "optimiser iterations")
+        q.add_argument("--replay", action="store_true", help="replay in MuJoCo (default: off)")
+        q.add_argument("--report", default=None, help="JSON report file (default: none)")
+        q.add_argument(
+            "-o", "--output", default=f"{method}.npz", help="gait file (default: %(default)s)"
+        )
         q.set_defaults(func=_cmd_generate)

@@ -24,7 +24,9 @@ __all__ = [
     "MANIFEST",
     "ValidationRun",
     "check_validate_outputs",
+    "CHECK_LEGEND",
     "check_table",
+    "reset_note",
     "demo",
     "replay_verdict",
     "roussel_verdict",
@@ -181,8 +183,26 @@ def _render(result: Any, path: Path, slowmo: float, rrd: Path | None) -> tuple[i
     return len(video.frame_samples(result, slowmo=slowmo)), time.perf_counter() - t0
 
 
+CHECK_LEGEND = (
+    "worst: the check's quantity at its worst sample (in the check's unit, e.g. N, m, rad, or"
+    " the mu a friction check requires); margin: how far that sample is from failing (>= -tol"
+    " passes; negative = violated); tol: the tolerance the margin is allowed below 0;"
+    " '-': not applicable (an unloaded contact needs no friction)"
+)
+
+
+def _unloaded(c: Any) -> bool:
+    return "requires mu >= inf" in c.detail or (
+        "requires mu" in c.detail and not np.isfinite(c.worst)
+    )
+
+
 def check_table(result: Any) -> str:
-    """The check table of a replay as fixed-width text, one row per check."""
+    """The check table of a replay as fixed-width text, one row per check, with its legend.
+
+    A friction check of a contact that carries no load at some sample has no finite mu bound:
+    its worst is printed ``-`` and its detail says ``unloaded``.
+    """
     lines = [
         f"{'source':<10} {'check':<22} {'step':>4} {'ok':<4} {'worst':>12} {'margin':>12}"
         f" {'tol':>8} {'at s':>7}  detail"
@@ -190,11 +210,35 @@ def check_table(result: Any) -> str:
     for c in result.checks:
         at = f"{c.time:.3f}" if c.time is not None else "-"
         step = "-" if c.step is None else str(c.step)
+        detail = c.detail
+        if _unloaded(c):
+            contact = c.detail.split(" requires")[0].strip()
+            detail = f"{contact} unloaded at some sample (F_n <= 0): no mu bound".strip()
+        worst = f"{c.worst:>12.5g}" if np.isfinite(c.worst) else f"{'-':>12}"
+        margin = f"{c.margin:>12.5g}" if np.isfinite(c.margin) else f"{'-':>12}"
         lines.append(
             f"{c.source:<10} {c.name:<22} {step:>4} {'yes' if c.passed else 'NO':<4}"
-            f" {c.worst:>12.5g} {c.margin:>12.5g} {c.tolerance:>8.2g} {at:>7}  {c.detail}"
+            f" {worst} {margin} {c.tolerance:>8.2g} {at:>7}  {detail}"
         )
+    lines.append(CHECK_LEGEND)
     return "\n".join(lines)
+
+
+def reset_note(result: Any, trajectory: GaitTrajectory | None = None) -> str | None:
+    """Why the resets' W differs from the gait's W, with both numbers; None without resets."""
+    ws = [float(r.W) for r in getattr(result, "resets", []) if np.isfinite(getattr(r, "W", np.nan))]
+    ws = [w for w in ws if w > 0]
+    if not ws:
+        return None
+    gait_w = None
+    if trajectory is not None:
+        gait_w = trajectory.provenance.costs.get("W")
+    ref = f"the gait's W = {gait_w:.4g} J is" if gait_w is not None else "the gait's W is"
+    return (
+        f"resets: W = {min(ws):.4g} .. {max(ws):.4g} J over {len(ws)} resets, each the least"
+        f" work at the actual pre-reset state of the simulation; {ref} the least work at the"
+        " reference pre-reset state, so they differ by how far the simulated state has drifted"
+    )
 
 
 def demo(

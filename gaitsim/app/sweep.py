@@ -16,6 +16,9 @@ Executors:
   ``"inprocess"`` for an in-process ``LocalCluster`` (threads; what CI runs), or
   ``"slurm:FILE"`` for a ``dask_jobqueue.SLURMCluster`` configured from a JSON file of its
   keyword arguments plus ``"jobs"`` (how many jobs to scale to).
+
+Size: the executor, its store and the three point functions of the sweeps (``solve_cyclic`` is
+being reworked in another issue; the store moves to its own module after that lands).
 """
 
 from __future__ import annotations
@@ -25,7 +28,8 @@ import hashlib
 import io
 import json
 import os
-import sys
+import re
+import signal
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -47,6 +51,7 @@ __all__ = [
 ]
 
 EXECUTORS = ("serial", "local", "dask")
+PLAN = "sweep.json"  # the store's sweep: generator and chains; --resume must match it
 
 
 def point_key(params: dict[str, Any]) -> str:
@@ -247,7 +252,7 @@ def _store(out: Path) -> Path:
 
 def _point_files(store: Path) -> list[Path]:
     """The stored points (temporary files of an interrupted write start with a dot)."""
-    return sorted(p for p in store.glob("*.json") if not p.name.startswith("."))
+    return sorted(p for p in store.glob("*.json") if not p.name.startswith(".") and p.name != PLAN)
 
 
 def _write_point(store: Path, record: dict[str, Any]) -> None:
@@ -266,11 +271,17 @@ def _read_point(store: Path, key: str) -> dict[str, Any] | None:
 
 
 def run_chain(
-    generator: str, chain: Sequence[dict[str, Any]], store: str, resume: bool
+    generator: str,
+    chain: Sequence[dict[str, Any]],
+    store: str,
+    resume: bool,
+    on_point: Callable[[], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Solves one chain of points in order, persisting each finished point; returns the records.
 
-    Module level and pure in its inputs, so it runs in any executor.
+    Module level and pure in its inputs, so it runs in any executor. A point whose generator
+    raises is recorded as failed with the error's first line (`GaitsimError`: the message; any
+    other exception: its type and message, marked ``internal``) and the chain goes on cold.
     """
     fn = GENERATORS[generator]
     folder = Path(store)
@@ -282,6 +293,8 @@ def run_chain(
         if old is not None:
             records.append(old)
             warm = old.get("state") or None
+            if on_point is not None:
+                on_point()
             continue
         t0 = time.perf_counter()
         record: dict[str, Any] = {"key": key, "generator": generator, "params": dict(params)}
@@ -289,25 +302,89 @@ def run_chain(
             row, state = fn(dict(params), warm)
             record.update(status="ok", result=row, error="", state=state)
             warm = state or None
-        except GaitsimError as exc:  # record and go on; the chain continues cold
-            record.update(
-                status="failed", result={}, error=str(exc).splitlines()[0][:300], state={}
-            )
+        except (GaitsimError, ArithmeticError, ValueError, RuntimeError, TypeError) as exc:
+            # record and go on; the chain continues cold
+            text = str(exc).splitlines()[0][:300] if str(exc) else ""
+            if not isinstance(exc, GaitsimError):
+                text = f"internal: {type(exc).__name__}: {text}"
+            record.update(status="failed", result={}, error=text, state={})
             warm = None
         record["wall_time"] = time.perf_counter() - t0
         _write_point(folder, record)
         records.append(record)
+        if on_point is not None:
+            on_point()
     return records
 
 
 def load_rows(out: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """Reads the stored points of a sweep (the ``OUT.points`` folder) as flat rows."""
+    """Reads the stored points of a sweep (the ``OUT.points`` folder) as flat rows.
+
+    Only the points of the sweep named by the store's ``sweep.json`` are returned (a store
+    written before it existed: every point).
+    """
     store = _store(Path(out))
+    keys = _plan_keys(store)
     rows = []
     for path in _point_files(store):
+        if keys is not None and path.stem not in keys:
+            continue
         rec = json.loads(path.read_text())
         rows.append(_flat(rec))
     return rows
+
+
+def _plan_keys(store: Path) -> set[str] | None:
+    try:
+        plan = json.loads((store / PLAN).read_text())
+    except (OSError, ValueError):
+        return None
+    return {point_key({"generator": plan["generator"], **p}) for c in plan["chains"] for p in c}
+
+
+def _describe_difference(old: dict[str, Any], new: dict[str, Any]) -> str:
+    if old.get("generator") != new["generator"]:
+        return f"generator {old.get('generator')!r} != {new['generator']!r}"
+    values: dict[str, tuple[set, set]] = {}
+    for which, plan in ((0, old), (1, new)):
+        for chain in plan.get("chains", []):
+            for point in chain:
+                for k, v in point.items():
+                    values.setdefault(k, (set(), set()))[which].add(json.dumps(v))
+    for k, (a, b) in sorted(values.items()):
+        if a != b:
+            return (
+                f"{k}: stored {_few(a)}, requested {_few(b)}"
+                if a and b
+                else (f"{k}: only in the {'stored' if a else 'requested'} sweep")
+            )
+    return "the chains group the same points differently"
+
+
+def _few(values: set[str]) -> str:
+    items = sorted(values, key=lambda v: (len(v), v))
+    text = ", ".join(items[:4])
+    return f"[{text}{', ...' if len(items) > 4 else ''}] ({len(items)} values)"
+
+
+def _check_plan(store: Path, plan: dict[str, Any], resume: bool) -> None:
+    """Refuses a store of another sweep; ``--resume`` needs the same generator and points."""
+    points = _point_files(store) if store.exists() else []
+    if points and not resume:
+        raise ModelError(
+            f"{store} holds points of an earlier sweep; pass --resume to continue it or remove it"
+        )
+    try:
+        old = json.loads((store / PLAN).read_text())
+    except FileNotFoundError:
+        return
+    except (OSError, ValueError):
+        raise ModelError(f"{store / PLAN} is unreadable: remove {store} to start again") from None
+    if resume and json.dumps(old, sort_keys=True) != json.dumps(plan, sort_keys=True):
+        raise ModelError(
+            f"--resume: {store} holds a sweep with other parameters"
+            f" ({_describe_difference(old, plan)}); use another -o or remove {store}"
+        )
 
 
 def _flat(rec: dict[str, Any]) -> dict[str, Any]:
@@ -334,20 +411,12 @@ def _write_csv(out: Path, records: list[dict[str, Any]]) -> None:
         tmp.write_text(buf.getvalue())
 
 
-def _progress(done: int, total: int, t0: float, stream) -> None:
-    elapsed = time.perf_counter() - t0
-    eta = elapsed / done * (total - done) if done else float("nan")
-    if stream.isatty():
-        bar = "#" * int(30 * done / max(total, 1))
-        stream.write(f"\r[{bar:<30}] {done}/{total} chains  {elapsed:5.0f} s  ETA {eta:5.0f} s")
-        if done == total:
-            stream.write("\n")
-    else:
-        stream.write(f"sweep: {done}/{total} chains, {elapsed:.0f} s elapsed, ETA {eta:.0f} s\n")
-    stream.flush()
+_ADDRESS = re.compile(r"(tcp|tls|ucx|inproc|ws|wss)://[^\s/:]+(:[0-9]{1,5})?/?\Z")
+CONNECT_TIMEOUT_S = 10  # a Dask scheduler that does not answer within this is refused, s
 
 
 def _dask_client(address: str):
+    """A Dask client for ``address`` (see the module docstring); `ModelError` when unusable."""
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError as exc:  # pragma: no cover - the sweep extra is missing
@@ -363,18 +432,68 @@ def _dask_client(address: str):
         )
         return Client(cluster), cluster
     if address.startswith("slurm:"):
-        try:
-            from dask_jobqueue import SLURMCluster
-        except ImportError as exc:  # pragma: no cover
-            raise ModelError(
-                "a SLURM cluster needs dask-jobqueue: pip install 'gaitsim[sweep]'"
-            ) from exc
-        config = json.loads(Path(address[len("slurm:") :]).read_text())
-        jobs = int(config.pop("jobs", 1))
+        return _slurm_client(address[len("slurm:") :])
+    if not _ADDRESS.match(address):
+        raise ModelError(
+            "--address must be 'inprocess', slurm:CONFIG.json or a scheduler address such as"
+            f" tcp://HOST:PORT, got {address!r}"
+        )
+    try:
+        return Client(address, timeout=f"{CONNECT_TIMEOUT_S}s"), None
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ModelError(
+            f"--address {address!r}: no Dask scheduler answered within {CONNECT_TIMEOUT_S} s"
+            f" ({type(exc).__name__})"
+        ) from None
+
+
+def _slurm_client(path: str):
+    try:
+        config = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise ModelError(
+            f"--address slurm:{path}: expected a readable JSON file of SLURMCluster arguments"
+            f" ({type(exc).__name__}: {exc})"
+        ) from None
+    if not isinstance(config, dict):
+        raise ModelError(f"--address slurm:{path}: expected a JSON object, got {type(config)}")
+    try:
+        from dask.distributed import Client
+        from dask_jobqueue import SLURMCluster
+    except ImportError as exc:  # pragma: no cover
+        raise ModelError(
+            "a SLURM cluster needs dask-jobqueue: pip install 'gaitsim[sweep]'"
+        ) from exc
+    jobs = int(config.pop("jobs", 1))
+    try:
         cluster = SLURMCluster(**config)
-        cluster.scale(jobs=jobs)
-        return Client(cluster), cluster
-    return Client(address), None
+    except (TypeError, ValueError, OSError) as exc:
+        raise ModelError(f"--address slurm:{path}: {type(exc).__name__}: {exc}") from None
+    cluster.scale(jobs=jobs)
+    return Client(cluster), cluster
+
+
+def _validate_points(generator: str, chains: Sequence[Sequence[dict[str, Any]]]) -> None:
+    """Checks every point's numbers against `gaitsim.limits` before any work (the Python API)."""
+    from gaitsim import limits
+
+    names = {
+        "ballistic": {"L": "L", "T": "T", "arm_amplitude_deg": "arm_amplitude_deg", "mu": "mu"},
+        "arm_period": {"k": "arm_k"},
+        "cyclic": {"speed": "speed", "k": "k", "mu": "mu", "arm_limit_deg": "arm_limit_deg"},
+    }[generator]
+    integers = {"starts": "starts", "maxiter": "maxiter", "replay_steps": "replay_steps"}
+    if generator == "cyclic":
+        integers["starts"] = "cyclic_starts"
+    total = sum(len(c) for c in chains)
+    if total > limits.MAX_SWEEP_POINTS:
+        raise ModelError(f"a sweep must hold at most {limits.MAX_SWEEP_POINTS} points, got {total}")
+    for chain in chains:
+        for point in chain:
+            for key, value in point.items():
+                name = names.get(key) or integers.get(key)
+                if name is not None:
+                    limits.check(name, value, field=key, optional=key in ("mu", "arm_limit_deg"))
 
 
 def run_sweep(
@@ -391,6 +510,12 @@ def run_sweep(
 ) -> list[dict[str, Any]]:
     """Runs a sweep and returns its rows (flat dicts), in chain order.
 
+    Every point is checked against `gaitsim.limits`, the store against the sweep's parameters
+    (``OUT.points/sweep.json``: ``resume`` with other parameters is refused, naming the
+    difference) and a Dask address by connecting, all before any point runs. Ctrl-C ends the
+    sweep within seconds: the local process pool is terminated, the Dask client and cluster are
+    closed, every finished point stays stored, and ``resume`` continues.
+
     Args:
         generator: a key of `GENERATORS` (``"ballistic"``, ``"arm_period"``, ``"cyclic"``).
         chains: lists of point parameter dicts; points of one chain run in order.
@@ -399,58 +524,101 @@ def run_sweep(
         workers: processes for ``local`` (default: the machine's cores).
         address: the Dask cluster for ``dask`` (see the module docstring).
         resume: reuse stored points instead of recomputing them.
-        progress: print progress (a bar with ETA on a terminal, plain lines otherwise).
-        stream: where progress goes (default stderr).
+        progress: show a tqdm bar of the points on a terminal (`gaitsim.app.progress`).
+        stream: unused (kept for callers of the former hand-rolled progress).
 
     Raises:
-        ModelError: unknown generator or executor, or a store that exists without ``resume``.
+        ModelError: unknown generator or executor, a number outside its limit, a store of
+            another sweep, or an unusable Dask address.
     """
+    from gaitsim.app import outputs
+    from gaitsim.app import progress as display
+
     if generator not in GENERATORS:
         raise ModelError(f"unknown sweep generator {generator!r}; available: {sorted(GENERATORS)}")
     if executor not in EXECUTORS:
         raise ModelError(f"--executor must be one of {list(EXECUTORS)}, got {executor!r}")
+    _validate_points(generator, chains)
     out = Path(out)
     store = _store(out)
-    if store.exists() and _point_files(store) and not resume:
-        raise ModelError(
-            f"{store} holds points of an earlier sweep; pass --resume to continue it or remove it"
-        )
+    outputs.check_outputs({"-o/--output": out}, folders={"-o/--output (its points)": store})
+    plan = {"generator": generator, "chains": [list(c) for c in chains]}
+    _check_plan(store, plan, resume)
+    client = cluster = None
+    if executor == "dask":
+        client, cluster = _dask_client(address)  # refused before the store is made
     store.mkdir(parents=True, exist_ok=True)
-    stream = stream or sys.stderr
-    t0 = time.perf_counter()
+    with atomic_path(store / PLAN) as tmp:
+        tmp.write_text(jsonio.dumps(plan, indent=None))
     results: dict[int, list[dict[str, Any]]] = {}
+    total = sum(len(c) for c in chains)
+    bar = display.bar(total, f"sweep {generator}", unit="point") if progress else None
 
     def finish(i: int, records: list[dict[str, Any]]) -> None:
         results[i] = records
         _write_csv(out, [r for j in sorted(results) for r in results[j]])
-        if progress:
-            _progress(len(results), len(chains), t0, stream)
+        if bar is not None and executor != "serial":
+            bar.update(len(records))
 
     args = [(generator, list(chain), str(store), resume) for chain in chains]
-    if executor == "serial":
-        for i, a in enumerate(args):
-            finish(i, run_chain(*a))
-    elif executor == "local":
-        import concurrent.futures
-
-        with concurrent.futures.ProcessPoolExecutor(
-            max_workers=workers or os.cpu_count() or 1
-        ) as pool:
-            futures = {pool.submit(run_chain, *a): i for i, a in enumerate(args)}
-            for fut in concurrent.futures.as_completed(futures):
-                finish(futures[fut], fut.result())
-    else:
-        from dask.distributed import as_completed
-
-        client, cluster = _dask_client(address)
-        try:
-            futures = {client.submit(run_chain, *a, pure=False): i for i, a in enumerate(args)}
-            for fut in as_completed(list(futures)):
-                finish(futures[fut], fut.result())
-        finally:
+    try:
+        if executor == "serial":
+            tick = (lambda: bar.update(1)) if bar is not None else None
+            for i, a in enumerate(args):
+                finish(i, run_chain(*a, on_point=tick))
+        elif executor == "local":
+            _run_local(args, workers, finish)
+        else:
+            _run_dask(client, args, finish)
+    finally:
+        if bar is not None:
+            bar.close()
+        if client is not None:
             client.close()
-            if cluster is not None:
-                cluster.close()
+        if cluster is not None:
+            cluster.close()
     if not chains:
         _write_csv(out, [])
     return [_flat(r) for i in sorted(results) for r in results[i]]
+
+
+def _ignore_sigint() -> None:
+    """Worker initialiser: Ctrl-C reaches the parent, which terminates the workers."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_local(args: list[tuple], workers: int | None, finish: Callable) -> None:
+    import concurrent.futures
+
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=min(workers or os.cpu_count() or 1, max(len(args), 1)),
+        initializer=_ignore_sigint,
+    )
+    try:
+        futures = {pool.submit(run_chain, *a): i for i, a in enumerate(args)}
+        for fut in concurrent.futures.as_completed(futures):
+            finish(futures[fut], fut.result())
+    except BaseException:
+        # Ctrl-C or a failure: stop now, not after the running chains (shutdown would wait)
+        processes = list(getattr(pool, "_processes", {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            proc.terminate()
+        for proc in processes:
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.kill()
+        raise
+    pool.shutdown(wait=True)
+
+
+def _run_dask(client: Any, args: list[tuple], finish: Callable) -> None:
+    from dask.distributed import as_completed
+
+    futures = {client.submit(run_chain, *a, pure=False): i for i, a in enumerate(args)}
+    try:
+        for fut in as_completed(list(futures)):
+            finish(futures[fut], fut.result())
+    except BaseException:
+        client.cancel(list(futures), force=True)
+        raise
