@@ -125,20 +125,7 @@ def robustness(
         The report: per push size the survival rate, mean steps survived and the failing checks,
         the largest push every copy survived, and the timing.
     """
-    _check_arguments(
-        steps=steps,
-        pushes=pushes,
-        n=n,
-        push_step=push_step,
-        push_phase=push_phase,
-        mass_scale=mass_scale,
-        inertia_scale=inertia_scale,
-        friction=friction,
-        torque_limit=torque_limit,
-        qpos_noise=qpos_noise,
-        qvel_noise=qvel_noise,
-        workers=workers,
-    )
+    _check_arguments(**{k: v for k, v in locals().items() if k != "trajectory"})
     t0 = time.perf_counter()
     jobs = []
     for push in pushes:

@@ -122,10 +122,9 @@ EXPECTED = {
         "events[0].contacts has unknown contact site 'left_toe' for model 'aoustin7'; "
         "available: ['left_tip', 'right_tip']"
     ),
-    "extra_array.npz": (
-        "unexpected array 'notes'; the header declares ['contact_force/left_tip', "
-        "'ctrl', 'event/0/I_minus', 'event/0/I_plus', 'event/0/impulse_left_tip', "
-        "'event/0/impulse_right_tip', 'event/0/qvel_minus', 'event/0/qvel_plus', ...]"
+    "extra_array.npz": (  # refused from the zip directory, before the member is decompressed
+        "archive member 'notes.npy' is not part of a gaitsim trajectory (expected header, t,"
+        " qpos, qvel, qacc, ctrl, contact_force/SITE, event/I/KEY)"
     ),
     "force_shape.npz": (
         "contact_forces['left_tip'] must have shape (N, 2) = (6, 2) [tangential x, "
