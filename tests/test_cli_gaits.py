@@ -62,17 +62,20 @@ def test_validate_exits_1_and_names_the_failed_check(ballistic_gait, tmp_path):
     ("args", "message"),
     [
         (["validate", "missing.npz"], "missing.npz"),
-        (["validate", "GAIT", "--steps", "0"], "--steps must be >= 1, got 0"),
+        (
+                ["validate", "GAIT", "--steps", "0"],
+                "argument --steps: must be an integer in [1, 1000] steps",
+            ),
         (
             ["validate", "GAIT", "--reset", "pulse", "--pulse-width", "-0.001"],
-            "--pulse-width must be a finite value > 0 s, got -0.001",
+            "argument --pulse-width: must be a finite value in (0, 0.1] s",
         ),
         (
             ["generate", "ballistic", "--model", "kaddar9"],
             "generate ballistic needs --model aoustin7",
         ),
-        (["generate", "ballistic", "--params", "metric"], "unknown params_set 'metric'"),
-        (["sweep", "ballistic", "--T", "abc"], "--T must be START:STOP:STEP"),
+        (["generate", "ballistic", "--params", "metric"], "invalid choice: 'metric'"),
+        (["sweep", "ballistic", "--T", "abc"], "argument --T: must be START:STOP:STEP"),
     ],
     ids=["unreadable", "steps0", "negative-pulse", "wrong-model", "bad-set", "bad-range"],
 )
