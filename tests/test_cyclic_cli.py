@@ -13,8 +13,7 @@ import sys
 
 import pytest
 
-from gaitsim.app import sweep
-from gaitsim.app import cli
+from gaitsim.app import cli, sweep
 from gaitsim.gaits import cyclic
 from gaitsim.pendulum import resonant_springs
 from gaitsim.trajectory import GaitTrajectory
@@ -84,14 +83,14 @@ def test_generate_cyclic_maxiter_0_evaluates_the_initial_guess(tmp_path):
     [
         (["--model", "aoustin7"], "--model kaddar9"),
         (["--arms", "bound", "--k", "4.8"], "--arms bound has no shoulder joints"),
-        (["--speed", "-1"], "--speed must be a finite value > 0 m/s"),
+        (["--speed", "-1"], "argument --speed: must be a finite value in (0, 2.885] m/s"),
     ],
 )
 def test_generate_cyclic_bad_input_is_one_line_exit_2(argv, message, tmp_path, capsys):
     code = cli.main(["generate", "cyclic", *argv, "-o", str(tmp_path / "g.npz")])
     err = capsys.readouterr().err
     assert code == 2
-    assert err.count("\n") == 1 and err.startswith("gaitsim: error:") and message in err
+    assert err.count("\n") == 1 and "error:" in err.split(message)[0] and message in err
     assert "Traceback" not in err
     assert not (tmp_path / "g.npz").exists()
 

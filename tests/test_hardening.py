@@ -22,10 +22,7 @@ from gaitsim.trajectory import GaitTrajectory
 def run(argv, capsys):
     """Runs the CLI in-process: (exit code, stdout, stderr)."""
     buf = io.StringIO()
-    try:
-        code = cli.main([str(a) for a in argv], out=buf)
-    except SystemExit as exc:  # argparse
-        code = exc.code
+    code = cli.main([str(a) for a in argv], out=buf)
     err = capsys.readouterr().err
     return code, buf.getvalue(), err
 
@@ -103,19 +100,20 @@ def test_2_unwritable_outputs_are_refused_before_the_work(small_gait, tmp_path, 
 
 # 3. zero recorded samples: a verdict, not a crash ---------------------------------------------
 def test_3_a_replay_without_samples_reports(tmp_path, capsys):
+    import replay
+
     gait = tmp_path / "s.npz"
     code, out, err = run(["generate", "cyclic", "--maxiter", 0, "--speed", 2.8, "-o", gait], capsys)
     assert code == 0, err
+    recorded = replay.replay(GaitTrajectory.load(gait), steps=2).t.size
+    assert recorded == 0  # the case of the issue: a start point that diverges at once
     code, out, err = run(
         ["validate", gait, "--steps", 2, "--no-video", "--no-rrd", "--out", tmp_path / "v"],
         capsys,
     )
-    assert code == 1 and "Traceback" not in err and "FAILED" in out
-    if (
-        "0/2 steps" in out
-        and json.loads((tmp_path / "v/report.json").read_text())["tracking"]["samples"] == 0
-    ):
-        assert "no sample recorded" in out
+    assert code == 1 and "Traceback" not in err
+    assert "0/2 steps, no sample recorded (no tracking error), FAILED" in out
+    assert "tracking RMS" not in out
 
 
 # 4. non-finite and huge numbers are refused before any work ----------------------------------
@@ -158,7 +156,9 @@ def test_5_unknown_members_are_refused_before_they_are_read(small_gait, tmp_path
     with zipfile.ZipFile(small_gait) as src, zipfile.ZipFile(bomb, "w") as dst:
         for info in src.infolist():
             dst.writestr(info, src.read(info))
-        with dst.open(zipfile.ZipInfo("junk.npy"), "w", force_zip64=True) as f:
+        junk = zipfile.ZipInfo("junk.npy")
+        junk.compress_type = zipfile.ZIP_DEFLATED
+        with dst.open(junk, "w", force_zip64=True) as f:
             chunk = bytes(1 << 24)
             for _ in range(16):  # 256 MiB of zeros, ~250 kB compressed
                 f.write(chunk)
@@ -359,8 +359,7 @@ def test_every_option_has_help_and_demo_help_is_not_empty(capsys):
         if not text or (has_default and "default" not in text):
             missing.append(f"{path} {'/'.join(action.option_strings) or action.dest}")
     assert not missing, missing
-    with pytest.raises(SystemExit):
-        cli.main(["demo", "--help"], out=io.StringIO())
+    assert cli.main(["demo", "--help"], out=io.StringIO()) == 0
     assert "Generates the optimal ballistic gait" in capsys.readouterr().out
 
 

@@ -327,14 +327,17 @@ def _build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None, *, out=None) -> int:
     """Runs the CLI and returns its exit code (0 ok, 1 a check failed, 2 bad input, 3 internal).
 
-    Argument errors exit 2 through argparse (`SystemExit`), as ``--help`` and ``--version``
-    exit 0.
+    Argument errors return 2 (argparse's one-line message on stderr), ``--help`` and
+    ``--version`` return 0: `main` never raises `SystemExit`, so it runs in-process.
     """
     from gaitsim.app import progress
 
     out = out or sys.stdout
     parser = _build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: an error (2), --help or --version (0)
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     progress.set_quiet(args.quiet)
     stream = progress.Quiet(out) if args.quiet else out
     try:

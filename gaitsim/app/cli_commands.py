@@ -206,7 +206,7 @@ def _cmd_validate(args: argparse.Namespace, out) -> int:
     if args.json:
         from gaitsim import jsonio
 
-        print(jsonio.dumps(run.report), file=out)
+        progress.verdict(out, jsonio.dumps(run.report))
         return run.exit_code
     return _print_run(run, args.steps, out, slowmo=args.slowmo, trajectory=trajectory)
 

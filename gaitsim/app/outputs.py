@@ -66,6 +66,13 @@ def check_outputs(
                 " one command would overwrite each other"
             )
         seen[resolved] = option
+    for option, path in (folders or {}).items():
+        if path is None:
+            continue
+        p = Path(path).expanduser()
+        if p.exists() and not p.is_dir():
+            raise OutputError(f"{option} {str(path)!r} is a file, expected a folder")
+        _writable_place(option, p / "x")
     for option, path in files.items():
         if path is None:
             continue
@@ -75,10 +82,3 @@ def check_outputs(
         if str(path).endswith(os.sep) or not p.name:
             raise OutputError(f"{option} {str(path)!r} ends with a separator, expected a file")
         _writable_place(option, p)
-    for option, path in (folders or {}).items():
-        if path is None:
-            continue
-        p = Path(path).expanduser()
-        if p.exists() and not p.is_dir():
-            raise OutputError(f"{option} {str(path)!r} is a file, expected a folder")
-        _writable_place(option, p / "x")
