@@ -13,6 +13,7 @@ pipelines of `gaitsim.app.pipelines`, a generator, the sweep executor). Exit cod
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -222,7 +223,9 @@ def _cmd_inspect(args: argparse.Namespace, out) -> int:
     return 0
 
 
+@functools.lru_cache(maxsize=1)
 def _build_parser() -> argparse.ArgumentParser:
+    """The ``gaitsim`` parser, built once per process (argparse parsers are reusable)."""
     parser = _Parser(
         prog="gaitsim",
         description="Does this optimised gait survive real physics? Exit codes: 0 every check"
