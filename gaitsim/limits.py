@@ -107,7 +107,7 @@ def _nonneg(high: float, unit: str = "", why: str = "") -> Limit:
 
 
 _STEPS = Limit(1, 1000, "steps", integer=True, why="a replay is bounded by its steps")
-_ITER = Limit(0, 10000, integer=True, why="an optimisation is bounded by its iterations")
+_ITER = Limit(0, 2000, integer=True, why="an optimisation is bounded by its iterations")
 
 #: Every quantity, by name. See the module docstring and README "Limits".
 LIMITS: dict[str, Limit] = {

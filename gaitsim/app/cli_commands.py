@@ -68,7 +68,7 @@ def _cmd_generate(args: argparse.Namespace, out) -> int:
         file=out,
     )
     print(f"  wall time                {gait.report['wall_time']:.2f} s", file=out)
-    print(f"wrote {path}", file=out)
+    progress.verdict(out, f"wrote {path}")
     return 0
 
 
@@ -106,7 +106,7 @@ def _cmd_sweep(args: argparse.Namespace, out) -> int:
                     f" {failed:>6d}",
                     file=out,
                 )
-    print(f"wrote {args.output} (points in {args.output}.points/)", file=out)
+    progress.verdict(out, f"wrote {args.output} (points in {args.output}.points/)")
     return 0
 
 
@@ -129,7 +129,7 @@ def _cmd_sweep_arm_period(args: argparse.Namespace, out) -> int:
             print(f"{r['k']:>10.3f} {r['period']:>10.4f} {r['formula']:>12.4f}", file=out)
         else:
             print(f"{r['k']:>10.3f} failed: {r['error']}", file=out)
-    print(f"wrote {args.output}", file=out)
+    progress.verdict(out, f"wrote {args.output}")
     return 0
 
 
@@ -240,21 +240,22 @@ def _cmd_robustness(args: argparse.Namespace, out) -> int:
         {"-o/--output": json_path, "-o/--output (plot)": robustness.plot_path(json_path)}
     )
     trajectory = GaitTrajectory.load(args.gait)
-    report = robustness.robustness(
-        trajectory,
-        steps=args.steps,
-        pushes=pushes,
-        n=args.n,
-        push_step=args.push_step,
-        push_phase=args.push_phase,
-        mass_scale=args.mass_scale,
-        inertia_scale=args.inertia_scale,
-        friction=args.friction,
-        torque_limit=args.torque_limit,
-        qpos_noise=args.qpos_noise,
-        qvel_noise=args.qvel_noise,
-        workers=args.workers,
-    )
+    with progress.working(f"replaying {args.n * len(pushes)} perturbed copies (mujoco.batch)"):
+        report = robustness.robustness(
+            trajectory,
+            steps=args.steps,
+            pushes=pushes,
+            n=args.n,
+            push_step=args.push_step,
+            push_phase=args.push_phase,
+            mass_scale=args.mass_scale,
+            inertia_scale=args.inertia_scale,
+            friction=args.friction,
+            torque_limit=args.torque_limit,
+            qpos_noise=args.qpos_noise,
+            qvel_noise=args.qvel_noise,
+            workers=args.workers,
+        )
     print(f"{'push N*s':>9} {'survival':>9} {'mean steps':>11}  failing checks", file=out)
     for c in report["curve"]:
         checks = ", ".join(f"{k} x{v}" for k, v in sorted(c["failed_checks"].items())) or "-"
@@ -263,11 +264,11 @@ def _cmd_robustness(args: argparse.Namespace, out) -> int:
             f" {c['mean_steps_survived']:>11.2f}  {checks}",
             file=out,
         )
-    print(
+    progress.verdict(
+        out,
         f"largest push survived by every copy: {report['largest_push_survived']} N*s "
         f"({report['copies']} copies in one mujoco.batch run, {report['wall_time']:.1f} s,"
         f" {report['sim_steps_per_s']:.0f} sim steps/s)",
-        file=out,
     )
     json_path, png = robustness.write_report(report, json_path)
     print(f"wrote {json_path} and {png}", file=out)

@@ -82,7 +82,7 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
     print(f"  {f'fine-grid check (x{args.refine})':<24} {verdict}", file=out)
     print(f"  solver                   {s['message']} ({s['iterations']} iterations)", file=out)
     print(f"  wall time                {s['wall_time_s']:.2f} s", file=out)
-    print(f"wrote {path} (physics: gaitsim validate {path} --steps 10)", file=out)
+    progress.verdict(out, f"wrote {path} (physics: gaitsim validate {path} --steps 10)")
     if args.report:
         report = {
             "model": "kaddar9",
@@ -153,7 +153,9 @@ def _cmd_sweep(args: argparse.Namespace, out: IO[str]) -> int:
         _resonances(rows, ks, out)
     else:
         _summary(rows, out)
-    print(f"wrote {args.output} (points in {args.output}.points/)", file=out)
+    from gaitsim.app import progress
+
+    progress.verdict(out, f"wrote {args.output} (points in {args.output}.points/)")
     return 0
 
 

@@ -12,7 +12,7 @@ import sys
 from typing import IO, Any
 
 from gaitsim import jsonio
-from gaitsim.app import outputs, pipelines
+from gaitsim.app import outputs, pipelines, progress
 from gaitsim.app.cli_common import limit_text, number
 from gaitsim.errors import ModelError
 from gaitsim.gaits import roussel
@@ -35,12 +35,12 @@ def _cmd_compare(args: argparse.Namespace, out: IO[str] | None = None) -> int:
         verdict=None if args.no_replay else pipelines.roussel_verdict,
         problem=_problem(args),
         integrator=args.integrator,
-        log=sys.stderr,
+        log=None if progress.is_quiet() else sys.stderr,
     )
     print(
         f"Table I, roussel4, {args.dynamics} dynamics (J in N^2 m^2 s, H0 in J, CPU in s)", file=out
     )
-    print(roussel.format_table(rows), file=out)
+    progress.verdict(out, roussel.format_table(rows))
     if args.output:
         roussel.write_csv(rows, args.output)
         print(f"wrote {args.output}", file=out)
@@ -65,10 +65,10 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str] | None = None) -> int:
     path = traj.save(args.output)
     if args.report:
         jsonio.write_json(args.report, rep)
-    print(
+    progress.verdict(
+        out,
         f"J = {rep['J']:.6g} N^2 m^2 s, H0 = {rep['H0']:.4g} J, {rep['n_params']} parameters,"
         f" CPU {rep['cpu_time']:.2f} s; wrote {path}",
-        file=out,
     )
     if args.replay:
         v = rep["replay"]
