@@ -386,3 +386,26 @@ def test_a_python_m_gaitsim_run_exits_2_without_traceback(tmp_path):
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert "--arm-amplitude" in res.stderr and "half a turn" in res.stderr
     assert time.monotonic() - t0 < 120
+
+
+def test_ctrl_c_ends_a_generator_within_seconds_with_exit_130(tmp_path):
+    import signal
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gaitsim", "generate", "ballistic", "-o", str(tmp_path / "g.npz")],
+        cwd=tmp_path,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(4.0)  # imports done, the BVP or the W minimisation running
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = proc.stderr.read()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.strip().endswith("gaitsim: interrupted")
+    assert not (tmp_path / "g.npz").exists()

@@ -213,8 +213,11 @@ def _cmd_validate(args: argparse.Namespace, out) -> int:
 
 def run_demo(out) -> int:
     """``gaitsim demo``: `pipelines.demo` into ``runs/demo``, printed."""
+    from gaitsim.trajectory import GaitTrajectory
+
     run = pipelines.demo("runs/demo", log=out)
-    code = _print_run(run, pipelines.DEMO["steps"], out)
+    gait = GaitTrajectory.load(run.report_path.parent / "gait.npz")
+    code = _print_run(run, pipelines.DEMO["steps"], out, trajectory=gait)
     print(f"\ninspect the run:  rerun {run.rrd}    (or .venv/bin/rerun {run.rrd})", file=out)
     print(f"watch it:         {run.video}", file=out)
     return code
