@@ -14,8 +14,13 @@ points before it builds them and refuses more than `MAX_RANGE_POINTS`.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import signal
+import threading
+import time
+from collections.abc import Iterator
 from typing import Any
 
 from gaitsim.errors import GaitsimError
@@ -25,15 +30,19 @@ __all__ = [
     "MAX_RANGE_POINTS",
     "MAX_SWEEP_POINTS",
     "MAX_COPIES",
+    "TIME_LIMIT_S",
     "Limit",
     "LimitError",
+    "TimeLimitError",
     "check",
     "parse_range",
+    "time_limit",
 ]
 
 MAX_RANGE_POINTS = 2000  # points of one range option
 MAX_SWEEP_POINTS = 20000  # points of one sweep (the product of its ranges)
 MAX_COPIES = 20000  # perturbed copies of one robustness run (pushes x copies per push)
+TIME_LIMIT_S = 1800.0  # default wall-time limit of a command (of each point of a sweep), s
 
 _G = 9.81  # m/s^2
 # Leg lengths of the models (mjcf/*/README.md; tests/test_hardening.py checks them against the
@@ -46,6 +55,10 @@ KADDAR9_LEG = 0.392 + 0.392 + 0.06425
 
 class LimitError(GaitsimError, ValueError):
     """A number outside its documented limit (one line: the field, expected, got)."""
+
+
+class TimeLimitError(LimitError):
+    """A computation ran past its wall-time limit (`time_limit`)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -226,3 +239,43 @@ def parse_range(text: str, *, field: str, name: str | None = None) -> list[float
         elif not math.isfinite(v):
             raise LimitError(f"{field} must hold finite numbers, got {text!r}")
     return values
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float | None, what: str) -> Iterator[None]:
+    """Raises `TimeLimitError` in the block once it has run ``seconds`` of wall time.
+
+    The limit is a ``SIGALRM`` timer, so it holds in the main thread of a process (the CLI, a
+    local sweep worker) and is a no-op elsewhere (a thread of an in-process Dask cluster) or with
+    ``seconds`` None or 0. A limit inside another keeps the outer one's deadline. Once expired it
+    fires again every second, so code that catches the error per attempt still ends.
+    """
+    if (
+        not seconds
+        or not hasattr(signal, "setitimer")
+        or threading.current_thread() is not threading.main_thread()
+    ):
+        yield
+        return
+    check_seconds = float(seconds)
+    if not (math.isfinite(check_seconds) and check_seconds > 0):
+        raise LimitError(f"time limit must be a finite value > 0 s, got {seconds!r}")
+
+    def expire(signum: int, frame: Any) -> None:
+        raise TimeLimitError(
+            f"{what} ran past its time limit of {check_seconds:g} s (--time-limit; see the"
+            " README's limits)"
+        )
+
+    start = time.monotonic()
+    outer_left, _ = signal.getitimer(signal.ITIMER_REAL)
+    previous = signal.signal(signal.SIGALRM, expire)
+    left = check_seconds if not outer_left else min(check_seconds, outer_left)
+    signal.setitimer(signal.ITIMER_REAL, left, 1.0)  # fires again each second until it ends
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+        if outer_left:
+            signal.setitimer(signal.ITIMER_REAL, max(outer_left - (time.monotonic() - start), 1e-3))

@@ -409,3 +409,29 @@ def test_ctrl_c_ends_a_generator_within_seconds_with_exit_130(tmp_path):
     assert proc.returncode == 130, err
     assert "Traceback" not in err and err.strip().endswith("gaitsim: interrupted")
     assert not (tmp_path / "g.npz").exists()
+
+
+def test_time_limit_ends_a_generator_with_exit_2(tmp_path, capsys):
+    t0 = time.monotonic()
+    err = refused(
+        ["--time-limit", 1, "generate", "ballistic", "-o", tmp_path / "g.npz"],
+        capsys,
+        "gaitsim generate ran past its time limit of 1 s",
+    )
+    assert "--time-limit" in err
+    assert time.monotonic() - t0 < 60  # the default job takes ~15 s: it was cut, not finished
+    assert not (tmp_path / "g.npz").exists()
+
+
+def test_time_limit_fails_a_sweep_point_and_the_sweep_goes_on(tmp_path):
+    rows = sweep.run_sweep(
+        "arm_period",
+        [[{"k": 1.0}, {"k": 2.0}]],
+        out=tmp_path / "t.csv",
+        progress=False,
+        point_time_limit=0.05,
+    )
+    assert [r["status"] for r in rows] == ["failed", "failed"]
+    assert "ran past its time limit of 0.05 s" in rows[0]["error"]
+    ok = sweep.run_sweep("arm_period", [[{"k": 1.0}]], out=tmp_path / "u.csv", progress=False)
+    assert ok[0]["status"] == "ok"

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import gaitsim
-from gaitsim import jsonio, models
+from gaitsim import jsonio, limits, models
 from gaitsim.errors import GaitsimError, ModelError, TrajectoryError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_OK", "main", "main_entry"]
@@ -236,6 +236,14 @@ def _build_parser() -> argparse.ArgumentParser:
         "--debug", action="store_true", help="print the full traceback of an internal error"
     )
     parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=limits.TIME_LIMIT_S,
+        metavar="S",
+        help="wall-time limit of the command, or of each point of a sweep; past it the command"
+        " exits 2 and a sweep point is recorded as failed; 0: none (default: %(default)s)",
+    )
+    parser.add_argument(
         "--quiet",
         "-q",
         action="store_true",
@@ -343,8 +351,18 @@ def main(argv: Sequence[str] | None = None, *, out=None) -> int:
         return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     progress.set_quiet(args.quiet)
     stream = progress.Quiet(out) if args.quiet else out
+    limit = args.time_limit
+    if not (limit >= 0 and limit < float("inf")):
+        print(
+            f"gaitsim: error: --time-limit must be a finite value >= 0 s, got {limit}",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
     try:
-        return args.func(args, stream)
+        if args.command == "sweep":  # each point has the limit (gaitsim.app.sweep)
+            return args.func(args, stream)
+        with limits.time_limit(limit, f"gaitsim {args.command}"):
+            return args.func(args, stream)
     except GaitsimError as exc:
         print(f"gaitsim: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -84,6 +84,7 @@ def sweep_options(args: argparse.Namespace) -> dict[str, Any]:
         "workers": args.workers,
         "address": args.address,
         "resume": args.resume,
+        "point_time_limit": getattr(args, "time_limit", None) or None,
     }
 
 

@@ -276,13 +276,18 @@ def run_chain(
     store: str,
     resume: bool,
     on_point: Callable[[], None] | None = None,
+    time_limit: float | None = None,
 ) -> list[dict[str, Any]]:
     """Solves one chain of points in order, persisting each finished point; returns the records.
 
     Module level and pure in its inputs, so it runs in any executor. A point whose generator
     raises is recorded as failed with the error's first line (`GaitsimError`: the message; any
     other exception: its type and message, marked ``internal``) and the chain goes on cold.
+    A point that runs past ``time_limit`` seconds (`gaitsim.limits.time_limit`) is a failed
+    point too.
     """
+    from gaitsim import limits
+
     fn = GENERATORS[generator]
     folder = Path(store)
     records = []
@@ -299,7 +304,8 @@ def run_chain(
         t0 = time.perf_counter()
         record: dict[str, Any] = {"key": key, "generator": generator, "params": dict(params)}
         try:
-            row, state = fn(dict(params), warm)
+            with limits.time_limit(time_limit, f"sweep point {key}"):
+                row, state = fn(dict(params), warm)
             record.update(status="ok", result=row, error="", state=state)
             warm = state or None
         except (GaitsimError, ArithmeticError, ValueError, RuntimeError, TypeError) as exc:
@@ -507,6 +513,7 @@ def run_sweep(
     resume: bool = False,
     progress: bool = True,
     stream=None,
+    point_time_limit: float | None = None,
 ) -> list[dict[str, Any]]:
     """Runs a sweep and returns its rows (flat dicts), in chain order.
 
@@ -526,6 +533,8 @@ def run_sweep(
         resume: reuse stored points instead of recomputing them.
         progress: show a tqdm bar of the points on a terminal (`gaitsim.app.progress`).
         stream: unused (kept for callers of the former hand-rolled progress).
+        point_time_limit: wall-time limit of each point, s (a point past it is failed; it holds
+            in the serial and local executors, not in Dask threads); None: none.
 
     Raises:
         ModelError: unknown generator or executor, a number outside its limit, a store of
@@ -561,13 +570,14 @@ def run_sweep(
             bar.update(len(records))
 
     args = [(generator, list(chain), str(store), resume) for chain in chains]
+    limit = point_time_limit
     try:
         if executor == "serial":
             tick = (lambda: bar.update(1)) if bar is not None else None
             for i, a in enumerate(args):
-                finish(i, run_chain(*a, on_point=tick))
+                finish(i, run_chain(*a, on_point=tick, time_limit=limit))
         elif executor == "local":
-            _run_local(args, workers, finish)
+            _run_local([(*a, None, limit) for a in args], workers, finish)
         else:
             _run_dask(client, args, finish)
     finally:
