@@ -188,3 +188,11 @@ def test_a_few_through_python_m_gaitsim(argv, files):
         timeout=120,
     )
     _one_line_exit_2(argv, res.returncode, res.stderr)
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "-1", "x"])
+def test_the_global_time_limit_refuses_hostile_values(value, files, capsys):
+    argv = [f"--time-limit={value}", "generate", "ballistic", "-o", str(files["root"] / "t.npz")]
+    code, err = _run(argv, capsys)
+    _one_line_exit_2(argv, code, err)
+    assert "--time-limit" in err

@@ -63,9 +63,9 @@ def test_validate_exits_1_and_names_the_failed_check(ballistic_gait, tmp_path):
     [
         (["validate", "missing.npz"], "missing.npz"),
         (
-                ["validate", "GAIT", "--steps", "0"],
-                "argument --steps: must be an integer in [1, 1000] steps",
-            ),
+            ["validate", "GAIT", "--steps", "0"],
+            "argument --steps: must be an integer in [1, 1000] steps",
+        ),
         (
             ["validate", "GAIT", "--reset", "pulse", "--pulse-width", "-0.001"],
             "argument --pulse-width: must be a finite value in (0, 0.1] s",
