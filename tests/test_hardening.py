@@ -435,3 +435,19 @@ def test_time_limit_fails_a_sweep_point_and_the_sweep_goes_on(tmp_path):
     assert "ran past its time limit of 0.05 s" in rows[0]["error"]
     ok = sweep.run_sweep("arm_period", [[{"k": 1.0}]], out=tmp_path / "u.csv", progress=False)
     assert ok[0]["status"] == "ok"
+
+
+def test_10_a_validate_rerun_without_video_removes_the_old_video(small_gait, tmp_path, capsys):
+    out = tmp_path / "v"
+    first = ["validate", small_gait, "--steps", 1, "--out", out]
+    code, text, err = run(first, capsys)
+    assert code in (0, 1) and "Traceback" not in err, err
+    names = sorted(p.name for p in out.iterdir())
+    assert "report.json" in names and "manifest.json" in names
+    had_video = (out / "run.mp4").exists()
+    code, text, err = run([*first, "--no-video", "--no-rrd"], capsys)
+    assert code in (0, 1), err
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "report.json"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["files"] == ["report.json"]
+    assert had_video or "no video" in text
