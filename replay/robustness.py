@@ -67,7 +67,9 @@ def _check_arguments(**kw: Any) -> None:
     for push in pushes:
         limits.check("push", push, field="push")
     ps = kw["push_step"]
-    if isinstance(ps, bool) or not isinstance(ps, int | np.integer) or not 0 <= ps < steps:
+    if isinstance(ps, bool) or not isinstance(ps, int | np.integer):
+        raise TrajectoryError(f"push_step must be an integer, got {ps!r}")
+    if any(float(p) != 0.0 for p in pushes) and not 0 <= ps < steps:
         raise TrajectoryError(
             f"push_step must be a step of the run, 0 .. {steps - 1} (steps {steps}), got {ps!r}:"
             " a push outside the run is never applied"
@@ -106,8 +108,9 @@ def robustness(
         steps: steps each copy must complete to survive.
         pushes: horizontal push impulses to try, N*s.
         n: copies per push size; copy i uses noise seed i (the same seeds for every size).
-        push_step: step of the push, 0 .. ``steps`` - 1 (a push outside the run is refused: it
-            would never be applied, and the copies would be reported as surviving it).
+        push_step: step of the push, 0 .. ``steps`` - 1 (a non-zero push outside the run is
+            refused: it would never be applied, and the copies would be reported as surviving
+            it).
         push_phase: fraction of that step at which the push is applied, in [0, 1).
         mass_scale: factor on the simulated link masses.
         inertia_scale: factor on the simulated link inertias.

@@ -451,3 +451,12 @@ def test_10_a_validate_rerun_without_video_removes_the_old_video(small_gait, tmp
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["files"] == ["report.json"]
     assert had_video or "no video" in text
+
+
+def test_1_without_a_push_the_push_step_does_not_matter(gait_file, tmp_path, capsys):
+    code, out, err = run(
+        ["robustness", gait_file, "--steps", 1, "--push", 0, "-o", tmp_path / "r.json"], capsys
+    )
+    assert code == 0, err
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["curve"][0]["push_impulse"] == 0.0 and report["steps"] == 1

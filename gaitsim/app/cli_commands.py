@@ -233,7 +233,7 @@ def _cmd_robustness(args: argparse.Namespace, out) -> int:
             f"--n x the --push sizes must be at most {MAX_COPIES} copies,"
             f" got {args.n} x {len(pushes)}"
         )
-    if not 0 <= args.push_step < args.steps:
+    if any(pushes) and not 0 <= args.push_step < args.steps:
         raise TrajectoryError(
             f"--push-step must be a step of the run, 0 .. {args.steps - 1} (--steps"
             f" {args.steps}), got {args.push_step}: a push outside the run is never applied"
