@@ -13,12 +13,13 @@ pipelines of `gaitsim.app.pipelines`, a generator, the sweep executor). Exit cod
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from collections.abc import Sequence
 from typing import Any
 
 import gaitsim
-from gaitsim import jsonio, models
+from gaitsim import jsonio, limits, models
 from gaitsim.errors import GaitsimError, ModelError, TrajectoryError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERNAL", "EXIT_OK", "main", "main_entry"]
@@ -153,14 +154,20 @@ def _parse_phase(item: str) -> Any:
         start, end = float(t0), float(t1)
     except ValueError:
         raise TrajectoryError(f"--phase times must be numbers in s, got {item!r}") from None
+    from gaitsim import limits
+
+    limits.check("phase_time", start, field="--phase T0")
+    limits.check("phase_time", end, field="--phase T1")
     return Phase(start, end, kind, tuple(s.strip() for s in sites.split(",")))
 
 
 def _cmd_import(args: argparse.Namespace, out) -> int:
     from gaitsim import hybrid, importers
+    from gaitsim.app import outputs
     from gaitsim.trajectory import Cyclic
 
     phases = [_parse_phase(p) for p in args.phase] or None
+    outputs.check_outputs({"-o/--output": args.output})
     traj = importers.import_file(
         args.file,
         model=args.model,
@@ -223,7 +230,9 @@ def _cmd_inspect(args: argparse.Namespace, out) -> int:
     return 0
 
 
+@functools.lru_cache(maxsize=1)
 def _build_parser() -> argparse.ArgumentParser:
+    """The ``gaitsim`` parser, built once per process (argparse parsers are reusable)."""
     parser = _Parser(
         prog="gaitsim",
         description="Does this optimised gait survive real physics? Exit codes: 0 every check"
@@ -233,10 +242,30 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--debug", action="store_true", help="print the full traceback of an internal error"
     )
+    parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=limits.TIME_LIMIT_S,
+        metavar="S",
+        help="wall-time limit of the command, or of each point of a sweep; past it the command"
+        " exits 2 and a sweep point is recorded as failed; 0: none (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--quiet",
+        "-q",
+        action="store_true",
+        help="no progress display and no informational lines; the verdict line and errors stay",
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("models", help="list the biped models and their variants")
-    p.add_argument("action", nargs="?", choices=["list", "show"], default="list")
-    p.add_argument("name", nargs="?", help="model id for 'show'")
+    p.add_argument(
+        "action",
+        nargs="?",
+        choices=["list", "show"],
+        default="list",
+        help="list every model, or show one (default: %(default)s)",
+    )
+    p.add_argument("name", nargs="?", help="model id for 'show', e.g. aoustin7")
     p.add_argument(
         "--variant",
         action="append",
@@ -246,12 +275,22 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_models)
     p = sub.add_parser(
-        "demo", help="run the embedded default job (generate, replay 10 steps, check)"
+        "demo",
+        help="run the embedded default job (generate, replay 10 steps, check)",
+        description="Generates the optimal ballistic gait of aoustin7 (winter set, L = 0.45 m,"
+        " T = 0.5 s, arm amplitude 36.8 deg, impulsive reactions within the floor's friction),"
+        " replays 10 steps in MuJoCo and checks them; writes runs/demo/ (gait.npz, report.json,"
+        " run.rrd, run.mp4, manifest.json). Takes no options. Exit 0 when every check holds,"
+        " 1 when one fails.",
     )
     p.set_defaults(func=_cmd_demo)
     p = sub.add_parser("bench", help="benchmarks as ratios measured in one run")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--quick", action="store_true", help="fewer repeats and a smaller sweep")
+    p.add_argument(
+        "--json", action="store_true", help="print the report as JSON (default: a table)"
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="fewer repeats and a smaller sweep (default: off)"
+    )
     p.add_argument(
         "--only",
         metavar="SECTIONS",
@@ -261,12 +300,13 @@ def _build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
     from gaitsim.app import cli_roussel
     from gaitsim.app.cli_commands import add_commands
+    from gaitsim.app.cli_common import limit_text, number
 
     add_commands(sub)
     cli_roussel.add_commands(sub)
     p = sub.add_parser("import", help="import a CSV or MATLAB .mat gait as a trajectory .npz")
     p.add_argument("file", help="a .csv or .mat file")
-    p.add_argument("--model", required=True, help="model id, e.g. aoustin7")
+    p.add_argument("--model", required=True, help="model id, e.g. aoustin7 (required)")
     p.add_argument(
         "--variant",
         action="append",
@@ -275,9 +315,15 @@ def _build_parser() -> argparse.ArgumentParser:
         help="variant option, repeatable",
     )
     p.add_argument(
-        "--units", choices=["rad", "deg"], help="angle units (else the file's declaration)"
+        "--units",
+        choices=["rad", "deg"],
+        help="angle units (default: the file's declaration)",
     )
-    p.add_argument("--stance", choices=["left", "right"], help="stance leg of paper coordinates")
+    p.add_argument(
+        "--stance",
+        choices=["left", "right"],
+        help="stance leg of paper coordinates (default: the file's or the model's)",
+    )
     p.add_argument(
         "--phase",
         action="append",
@@ -286,7 +332,14 @@ def _build_parser() -> argparse.ArgumentParser:
         help="phase of the schedule, repeatable (default: one single_support phase)",
     )
     p.add_argument(
-        "--advance-x", type=float, metavar="M", help="chain steps: mirror and advance rootx by M"
+        "--advance-x",
+        type=number("advance_x"),
+        metavar="M",
+        help=f"chain steps: mirror and advance rootx by M, {limit_text('advance_x')}"
+        " (default: a single step)",
+    )
+    p.add_argument(
+        "-o", "--output", required=True, help="trajectory file to write (.npz, required)"
     )
     p.add_argument(
         "--event",
@@ -297,7 +350,6 @@ def _build_parser() -> argparse.ArgumentParser:
         " next-step start; sites LANDING,HIND), impact (passive, rigid; the sites held after it)"
         " or takeoff (the sites that leave)",
     )
-    p.add_argument("-o", "--output", required=True, help="trajectory file to write (.npz)")
     p.set_defaults(func=_cmd_import)
     p = sub.add_parser("inspect", help="summarise a trajectory .npz file")
     p.add_argument("file", help="a trajectory .npz file")
@@ -308,14 +360,31 @@ def _build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None, *, out=None) -> int:
     """Runs the CLI and returns its exit code (0 ok, 1 a check failed, 2 bad input, 3 internal).
 
-    Argument errors exit 2 through argparse (`SystemExit`), as ``--help`` and ``--version``
-    exit 0.
+    Argument errors return 2 (argparse's one-line message on stderr), ``--help`` and
+    ``--version`` return 0: `main` never raises `SystemExit`, so it runs in-process.
     """
+    from gaitsim.app import progress
+
     out = out or sys.stdout
     parser = _build_parser()
-    args = parser.parse_args(argv)
     try:
-        return args.func(args, out)
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: an error (2), --help or --version (0)
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    progress.set_quiet(args.quiet)
+    stream = progress.Quiet(out) if args.quiet else out
+    limit = args.time_limit
+    if not (limit >= 0 and limit < float("inf")):
+        print(
+            f"gaitsim: error: --time-limit must be a finite value >= 0 s, got {limit}",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    try:
+        if args.command == "sweep":  # each point has the limit (gaitsim.app.sweep)
+            return args.func(args, stream)
+        with limits.time_limit(limit, f"gaitsim {args.command}"):
+            return args.func(args, stream)
     except GaitsimError as exc:
         print(f"gaitsim: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -331,6 +400,8 @@ def main(argv: Sequence[str] | None = None, *, out=None) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERNAL
+    finally:
+        progress.set_quiet(False)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -338,10 +409,25 @@ def _one_line(exc: BaseException) -> str:
     return text[:500] if text else type(exc).__name__
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
-
-
 def main_entry() -> None:
-    """Console-script entry point: ``gaitsim``."""
-    sys.exit(main())
+    """Console-script entry point: ``gaitsim``.
+
+    After Ctrl-C (exit 130) the process ends at once (`os._exit` once the streams are flushed):
+    no worker thread of a library (a Dask in-process cluster) can keep it alive.
+    """
+    import os
+
+    try:
+        code = main()
+    except KeyboardInterrupt:  # a second Ctrl-C while the first one is handled
+        print("gaitsim: interrupted", file=sys.stderr)
+        code = EXIT_INTERRUPTED
+    if code == EXIT_INTERRUPTED:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main_entry()
