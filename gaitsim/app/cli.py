@@ -231,6 +231,59 @@ def _cmd_inspect(args: argparse.Namespace, out) -> int:
 
 
 @functools.lru_cache(maxsize=1)
+def _add_import(sub: argparse._SubParsersAction) -> None:
+    """Adds ``import`` to the ``gaitsim`` parser."""
+    from gaitsim.app.cli_common import limit_text, number
+
+    p = sub.add_parser("import", help="import a CSV or MATLAB .mat gait as a trajectory .npz")
+    p.add_argument("file", help="a .csv or .mat file")
+    p.add_argument("--model", required=True, help="model id, e.g. aoustin7 (required)")
+    p.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="variant option, repeatable",
+    )
+    p.add_argument(
+        "--units",
+        choices=["rad", "deg"],
+        help="angle units (default: the file's declaration)",
+    )
+    p.add_argument(
+        "--stance",
+        choices=["left", "right"],
+        help="stance leg of paper coordinates (default: the file's or the model's)",
+    )
+    p.add_argument(
+        "--phase",
+        action="append",
+        default=[],
+        metavar="KIND:T0:T1:SITE[,SITE]",
+        help="phase of the schedule, repeatable (default: one single_support phase)",
+    )
+    p.add_argument(
+        "--advance-x",
+        type=number("advance_x"),
+        metavar="M",
+        help=f"chain steps: mirror and advance rootx by M, {limit_text('advance_x')}"
+        " (default: a single step)",
+    )
+    p.add_argument(
+        "-o", "--output", required=True, help="trajectory file to write (.npz, required)"
+    )
+    p.add_argument(
+        "--event",
+        action="append",
+        default=[],
+        metavar="KIND:T[:SITE,...]",
+        help="a hybrid event gaitsim computes, repeatable: impulsive_reset (to the relabelled"
+        " next-step start; sites LANDING,HIND), impact (passive, rigid; the sites held after it)"
+        " or takeoff (the sites that leave)",
+    )
+    p.set_defaults(func=_cmd_import)
+
+
 def _build_parser() -> argparse.ArgumentParser:
     """The ``gaitsim`` parser, built once per process (argparse parsers are reusable)."""
     parser = _Parser(
@@ -300,57 +353,10 @@ def _build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
     from gaitsim.app import cli_roussel
     from gaitsim.app.cli_commands import add_commands
-    from gaitsim.app.cli_common import limit_text, number
 
     add_commands(sub)
     cli_roussel.add_commands(sub)
-    p = sub.add_parser("import", help="import a CSV or MATLAB .mat gait as a trajectory .npz")
-    p.add_argument("file", help="a .csv or .mat file")
-    p.add_argument("--model", required=True, help="model id, e.g. aoustin7 (required)")
-    p.add_argument(
-        "--variant",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="variant option, repeatable",
-    )
-    p.add_argument(
-        "--units",
-        choices=["rad", "deg"],
-        help="angle units (default: the file's declaration)",
-    )
-    p.add_argument(
-        "--stance",
-        choices=["left", "right"],
-        help="stance leg of paper coordinates (default: the file's or the model's)",
-    )
-    p.add_argument(
-        "--phase",
-        action="append",
-        default=[],
-        metavar="KIND:T0:T1:SITE[,SITE]",
-        help="phase of the schedule, repeatable (default: one single_support phase)",
-    )
-    p.add_argument(
-        "--advance-x",
-        type=number("advance_x"),
-        metavar="M",
-        help=f"chain steps: mirror and advance rootx by M, {limit_text('advance_x')}"
-        " (default: a single step)",
-    )
-    p.add_argument(
-        "-o", "--output", required=True, help="trajectory file to write (.npz, required)"
-    )
-    p.add_argument(
-        "--event",
-        action="append",
-        default=[],
-        metavar="KIND:T[:SITE,...]",
-        help="a hybrid event gaitsim computes, repeatable: impulsive_reset (to the relabelled"
-        " next-step start; sites LANDING,HIND), impact (passive, rigid; the sites held after it)"
-        " or takeoff (the sites that leave)",
-    )
-    p.set_defaults(func=_cmd_import)
+    _add_import(sub)
     p = sub.add_parser("inspect", help="summarise a trajectory .npz file")
     p.add_argument("file", help="a trajectory .npz file")
     p.set_defaults(func=_cmd_inspect)
