@@ -26,21 +26,34 @@ minima: how many starts reached the best value within 1e-6 relative.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 
 import mujoco
 import numpy as np
 import scipy.optimize
 import scipy.stats
+import threadpoolctl
 
 from gaitsim import dynamics
 from gaitsim.errors import ModelError
 from gaitsim.models import Biped
 
-__all__ = ["DoubleSupportSolution", "impulse_work", "solve_double_support"]
+__all__ = [
+    "DoubleSupportSolution",
+    "Family",
+    "cross_check",
+    "double_support_family",
+    "impulse_work",
+    "search_radius",
+    "solve_double_support",
+    "work_and_gradient",
+]
 
 _FEAS_TOL = 1e-9
-_POLISH = 3  # local minima polished by Nelder-Mead
+_POLISH = 3  # best local minima re-solved at a tighter tolerance
+_SAMPLES = 4096  # dense Sobol cover of the search box
+_RADIUS_FACTOR = 4.0  # box half-width in multiples of the largest joint rate before/after
 
 
 def impulse_work(impulse: np.ndarray, v_before: np.ndarray, v_after: np.ndarray) -> np.ndarray:
@@ -117,6 +130,8 @@ class _System:
     blocks: dict[str, slice]
     j1: np.ndarray
     j2: np.ndarray
+    qvel_b: np.ndarray
+    qvel_a: np.ndarray
 
 
 def _build_system(
@@ -169,10 +184,98 @@ def _build_system(
     a[r : r + nv, blocks["I_plus"]] = -b
     a[r : r + nv, blocks["R2_plus"]] = -j2.T
     c[r : r + nv] = -m @ qvel_a
-    return _System(a=a, c=c, blocks=blocks, j1=j1, j2=j2)
+    return _System(a=a, c=c, blocks=blocks, j1=j1, j2=j2, qvel_b=qvel_b, qvel_a=qvel_a)
 
 
-def solve_double_support(
+@dataclasses.dataclass(frozen=True, eq=False)
+class Family:
+    """The 5-dimensional affine family z = z0 + N p of eqs (4)-(7) and its inequalities.
+
+    The basis is orthonormal in the pre-impact velocity X-dot^- (rad/s): ``N[qvel_minus]`` has
+    orthonormal columns, and p = 0 is the member whose X-dot^- is nearest X-dot^b. Every other
+    unknown (the impulses, X-dot^+) is an affine function of X-dot^-, so p is a well-scaled
+    coordinate: a unit step in p changes the pre-impact joint rates by 1 rad/s.
+
+    Attributes:
+        z0: the member at p = 0, (36,).
+        basis: N, (36, 5).
+        g_p, g_0: the inequalities g(p) = g_p p + g_0 >= 0 (names in ``names``).
+        names: one name per inequality.
+        system: the linear system (4)-(7).
+        rank: rank of the 31 x 36 matrix.
+        vb, va: actuated rates before and after (nu,), rad/s.
+    """
+
+    z0: np.ndarray
+    basis: np.ndarray
+    g_p: np.ndarray
+    g_0: np.ndarray
+    names: tuple[str, ...]
+    system: _System
+    rank: int
+    vb: np.ndarray
+    va: np.ndarray
+    dofs: np.ndarray
+
+    def affine(self, name: str, actuated: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Returns ``(slope (k, 5), offset (k,))`` of block ``name`` of z as a function of p."""
+        blk = self.system.blocks[name]
+        slope, offset = self.basis[blk], self.z0[blk]
+        if actuated:
+            slope, offset = slope[self.dofs], offset[self.dofs]
+        return slope, offset
+
+    @functools.cached_property
+    def terms(self) -> tuple[np.ndarray, ...]:
+        """The 2 nu work terms: impulse and moving-rate slopes/offsets, and the fixed rates."""
+        si = np.vstack([self.affine("I_minus")[0], self.affine("I_plus")[0]])
+        oi = np.r_[self.affine("I_minus")[1], self.affine("I_plus")[1]]
+        sr = np.vstack([self.affine("qvel_minus", True)[0], self.affine("qvel_plus", True)[0]])
+        orate = np.r_[self.affine("qvel_minus", True)[1], self.affine("qvel_plus", True)[1]]
+        return si, oi, sr, orate, np.r_[self.vb, self.va]
+
+    def z(self, p: np.ndarray) -> np.ndarray:
+        """The unknowns z (36,) of the member p."""
+        return self.z0 + self.basis @ p
+
+    def work(self, p: np.ndarray) -> np.ndarray:
+        """W at one point p (5,) or a batch (k, 5), eq. (10), J."""
+        return work_and_gradient(self, p)[0]
+
+
+def _phi(u: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-unit-impulse work of a rate moving linearly from u to c, and d/du (eq. 10)."""
+    same = u * c >= 0
+    d = u - c
+    dd = np.where(same, 1.0, d)
+    phi = np.where(same, np.abs(u + c) / 2.0, (u**2 + c**2) / (2.0 * np.abs(dd)))
+    dphi = np.where(
+        same, np.sign(u + c) / 2.0, np.sign(dd) * (u**2 - 2.0 * u * c - c**2) / (2.0 * dd**2)
+    )
+    return phi, dphi
+
+
+def work_and_gradient(family: Family, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """W(p) and its gradient dW/dp on the smooth pieces, for one p (5,) or a batch (k, 5).
+
+    On each piece (fixed signs of the impulses and of the joint rates) W is smooth; at a kink
+    the one-sided formula of the side the point lies on is returned (``np.sign(0) = 0``).
+    """
+    p = np.asarray(p, float)
+    single = p.ndim == 1
+    pp = np.atleast_2d(p)
+    s_imp, o_imp, s_rate, o_rate, fixed = family.terms
+    imp = pp @ s_imp.T + o_imp
+    rate = pp @ s_rate.T + o_rate
+    phi, dphi = _phi(rate, fixed)
+    total = np.sum(np.abs(imp) * phi, axis=1)
+    grad = (np.sign(imp) * phi) @ s_imp + (np.abs(imp) * dphi) @ s_rate
+    if single:
+        return total[0], grad[0]
+    return total, grad
+
+
+def double_support_family(
     biped: Biped,
     qpos: np.ndarray,
     qvel_b: np.ndarray,
@@ -182,33 +285,13 @@ def solve_double_support(
     landing: str,
     mu: float | None = None,
     approach: bool = False,
-    starts: int = 64,
-    seed: int = 0,
-    polish: int = _POLISH,
-) -> DoubleSupportSolution:
-    """Finds the impulsive double support of least work W, eqs (4)-(10).
+) -> Family:
+    """Builds the affine family of eqs (4)-(7) and the inequalities of the double support.
 
-    Args:
-        biped: a point-foot model (``aoustin7``).
-        qpos: configuration at the double support (both tips on the floor), (nq,).
-        qvel_b: velocity at the end of the ballistic half step, X-dot^b, (nv,).
-        qvel_a: initial velocity of the next half step, X-dot^a, (nv,).
-        hind: the tip that takes off (site name, e.g. ``"left_tip"``).
-        landing: the tip that lands (e.g. ``"right_tip"``).
-        mu: friction coefficient for |I_x| <= mu I_z on the three impulsive reactions; None
-            reproduces the paper (no friction constraint).
-        approach: also require the landing tip to move toward the floor before the impact.
-        starts: number of local solves (the first from the least-norm feasible point).
-        seed: seed of the Sobol scrambling (deterministic results).
-        polish: how many of the best local minima a derivative-free search refines.
-
-    Raises:
-        ModelError: bad arguments, or no feasible impulsive control exists.
-
-    Size: the least-work search over the 5-dimensional affine family (LP start, local
-    solves, polish) in one place, so its report counts every start.
+    Inequalities: R1^-_z, R2_z, R2^+_z >= 0; the hind tip's vertical velocity after the impact
+    >= 0 (take-off); with ``mu`` the friction cones |I_x| <= mu I_z of the three reactions; with
+    ``approach`` the landing tip's vertical velocity before the impact <= 0.
     """
-    t0 = time.perf_counter()
     for name, v in (("qvel_b", qvel_b), ("qvel_a", qvel_a)):
         if np.asarray(v).shape != (biped.nv,):
             raise ModelError(f"{name} must have shape ({biped.nv},), got {np.asarray(v).shape}")
@@ -218,16 +301,17 @@ def solve_double_support(
     data = dynamics.state(biped, qpos)
     sysm = _build_system(biped, data, hind, landing, qvel_b, qvel_a)
     a, c, blk = sysm.a, sysm.c, sysm.blocks
-    z0, *_ = np.linalg.lstsq(a, c, rcond=None)
-    u, s, vt = np.linalg.svd(a)
+    z_ln, *_ = np.linalg.lstsq(a, c, rcond=None)
+    _, s, vt = np.linalg.svd(a)
     rank = int(np.sum(s > 1e-10 * s[0]))
-    null = vt[rank:].T  # (36, 5)
-    dofs = biped.actuated_dofs
-
-    def part(z: np.ndarray, name: str) -> np.ndarray:
-        return z[..., blk[name]]
-
-    # inequalities g(z) >= 0, all linear in z: rows G, offsets h with g = G z + h
+    null = vt[rank:].T  # (36, 5), orthonormal in z (mixed units)
+    # re-basis: orthonormal in X-dot^-, origin at the X-dot^- nearest X-dot^b
+    u, sv, wt = np.linalg.svd(null[blk["qvel_minus"]], full_matrices=False)
+    if sv[-1] < 1e-12 * sv[0]:
+        raise ModelError("the double-support family is degenerate in the pre-impact velocity")
+    basis = null @ wt.T / sv  # basis[qvel_minus] = u (orthonormal columns)
+    p_near = u.T @ (qvel_b - z_ln[blk["qvel_minus"]])
+    z0 = z_ln + basis @ p_near
     rows: list[np.ndarray] = []
     names: list[str] = []
 
@@ -236,16 +320,16 @@ def solve_double_support(
         names.append(name)
 
     n_z = z0.size
-    for key, label in (("R1_minus", "R1_minus"), ("R2", "R2"), ("R2_plus", "R2_plus")):
+    for key in ("R1_minus", "R2", "R2_plus"):
         e = np.zeros(n_z)
         e[blk[key].start + 1] = 1.0
-        row(f"{label}_z >= 0", e)
+        row(f"{key}_z >= 0", e)
         if mu is not None:
             for sign in (1.0, -1.0):
                 f = np.zeros(n_z)
                 f[blk[key].start + 1] = mu
                 f[blk[key].start] = -sign
-                row(f"{label} friction ({'+' if sign > 0 else '-'}x)", f)
+                row(f"{key} friction ({'+' if sign > 0 else '-'}x)", f)
     takeoff = np.zeros(n_z)
     takeoff[blk["qvel_plus"]] = sysm.j1[1]
     row("hind tip takeoff v_z >= 0", takeoff)
@@ -254,25 +338,25 @@ def solve_double_support(
         app[blk["qvel_minus"]] = -sysm.j2[1]
         row("landing tip approach -v_z >= 0", app)
     g = np.array(rows)
-    gp = g @ null  # in p
-    gh = g @ z0
+    dofs = np.asarray(biped.actuated_dofs)
+    return Family(
+        z0=z0,
+        basis=basis,
+        g_p=g @ basis,
+        g_0=g @ z0,
+        names=tuple(names),
+        system=sysm,
+        rank=rank,
+        vb=qvel_b[dofs],
+        va=qvel_a[dofs],
+        dofs=dofs,
+    )
 
-    vb = qvel_b[dofs]
-    va = qvel_a[dofs]
-    zn_minus = null[blk["I_minus"]], z0[blk["I_minus"]]
-    zn_plus = null[blk["I_plus"]], z0[blk["I_plus"]]
-    vm = null[blk["qvel_minus"]][dofs], z0[blk["qvel_minus"]][dofs]
-    vp = null[blk["qvel_plus"]][dofs], z0[blk["qvel_plus"]][dofs]
 
-    def work(p: np.ndarray) -> float:
-        im = zn_minus[0] @ p + zn_minus[1]
-        ip = zn_plus[0] @ p + zn_plus[1]
-        v_minus = vm[0] @ p + vm[1]
-        v_plus = vp[0] @ p + vp[1]
-        return float(impulse_work(im, vb, v_minus).sum() + impulse_work(ip, v_plus, va).sum())
-
-    # least-norm feasible point (LP: minimise the infinity norm of p subject to G p + h >= 0)
-    dim = null.shape[1]
+def _feasible_point(family: Family) -> np.ndarray:
+    """The feasible p of least infinity norm (an LP), or a ModelError naming the constraints."""
+    gp, gh = family.g_p, family.g_0
+    dim = gp.shape[1]
     lp = scipy.optimize.linprog(
         c=np.r_[np.zeros(dim), 1.0],
         A_ub=np.vstack(
@@ -289,79 +373,211 @@ def solve_double_support(
     if not lp.success:
         raise ModelError(
             "no impulsive double support satisfies the constraints"
-            f" ({', '.join(names)}): {lp.message}"
+            f" ({', '.join(family.names)}): {lp.message}"
         )
-    p_feas = lp.x[:dim]
-    scale = max(1.0, 2.0 * float(np.max(np.abs(p_feas))))
-    sobol = scipy.stats.qmc.Sobol(dim, scramble=True, seed=seed).random_base2(
-        max(0, int(np.ceil(np.log2(max(starts - 1, 1)))))
-    )[: max(starts - 1, 0)]
-    start_points = [p_feas] + [p_feas + scale * (2.0 * sp - 1.0) for sp in sobol]
-    cons = [{"type": "ineq", "fun": lambda p: gp @ p + gh, "jac": lambda p: gp}]
+    return lp.x[:dim]
+
+
+def search_radius(family: Family, p_feas: np.ndarray) -> float:
+    """Half-width of the covered box in p, rad/s: beyond it W only grows (see module doc)."""
+    scale = max(float(np.max(np.abs(family.vb))), float(np.max(np.abs(family.va))), 1.0)
+    return max(_RADIUS_FACTOR * scale, 2.0 * float(np.max(np.abs(p_feas))))
+
+
+def _local(family: Family, p: np.ndarray, *, ftol: float = 1e-12) -> np.ndarray:
+    """One local solve of the smooth epigraph form of W from ``p``.
+
+    W = sum_i |I_i(p)| phi_i(p) has kinks where an impulse I_i vanishes (phi_i is C^1); with
+    t_i >= +-I_i and phi_i >= 0 the problem min sum_i t_i phi_i(p) is C^1 with linear
+    constraints and has the same minima, which SLSQP reaches in tens of iterations.
+    """
+    s_imp, o_imp, s_rate, o_rate, fixed = family.terms
+    n, dim = s_imp.shape[0], p.size
+
+    def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
+        phi, dphi = _phi(s_rate @ x[:dim] + o_rate, fixed)
+        return float(x[dim:] @ phi), np.r_[(x[dim:] * dphi) @ s_rate, phi]
+
+    g_zero = np.zeros((family.g_p.shape[0], n))
+    a = np.block([[-s_imp, np.eye(n)], [s_imp, np.eye(n)], [family.g_p, g_zero]])
+    b = np.r_[-o_imp, o_imp, family.g_0]
+    x0 = np.r_[p, np.abs(s_imp @ p + o_imp)]
+    res = scipy.optimize.minimize(
+        fun,
+        x0,
+        jac=True,
+        method="SLSQP",
+        constraints=[{"type": "ineq", "fun": lambda x: a @ x + b, "jac": lambda x: a}],
+        options={"maxiter": 200, "ftol": ftol},
+    )
+    return res.x[:dim]
+
+
+def _feasible(family: Family, p: np.ndarray) -> np.ndarray:
+    return np.all(np.atleast_2d(p) @ family.g_p.T + family.g_0 >= -_FEAS_TOL, axis=1)
+
+
+def _starts(
+    family: Family, p_feas: np.ndarray, starts: int, samples: int, seed: int
+) -> tuple[list[np.ndarray], float]:
+    """p_feas and the ``starts - 1`` best points of a dense Sobol cover of the search box.
+
+    Feasible points rank by W; when fewer than ``starts - 1`` are feasible (a thin polytope,
+    e.g. with friction cones), the least-violating infeasible points fill the list.
+    """
+    radius = search_radius(family, p_feas)
+    dim = family.basis.shape[1]
+    cover = scipy.stats.qmc.Sobol(dim, scramble=True, seed=seed).random_base2(
+        int(np.ceil(np.log2(max(samples, 2))))
+    )
+    pts = radius * (2.0 * cover - 1.0)
+    violation = np.sum(np.maximum(-(pts @ family.g_p.T + family.g_0), 0.0), axis=1)
+    score = np.where(violation <= _FEAS_TOL, family.work(pts), np.inf)
+    order = np.lexsort((violation, score))
+    return [p_feas] + list(pts[order[: max(starts - 1, 0)]]), radius
+
+
+def solve_double_support(
+    biped: Biped,
+    qpos: np.ndarray,
+    qvel_b: np.ndarray,
+    qvel_a: np.ndarray,
+    *,
+    hind: str,
+    landing: str,
+    mu: float | None = None,
+    approach: bool = False,
+    starts: int = 24,
+    seed: int = 0,
+    polish: int = _POLISH,
+    samples: int = _SAMPLES,
+) -> DoubleSupportSolution:
+    """Finds the impulsive double support of least work W, eqs (4)-(10).
+
+    Args:
+        biped: a point-foot model (``aoustin7``).
+        qpos: configuration at the double support (both tips on the floor), (nq,).
+        qvel_b: velocity at the end of the ballistic half step, X-dot^b, (nv,).
+        qvel_a: initial velocity of the next half step, X-dot^a, (nv,).
+        hind: the tip that takes off (site name, e.g. ``"left_tip"``).
+        landing: the tip that lands (e.g. ``"right_tip"``).
+        mu: friction coefficient for |I_x| <= mu I_z on the three impulsive reactions; None
+            reproduces the paper (no friction constraint).
+        approach: also require the landing tip to move toward the floor before the impact.
+        starts: number of local solves (the first from the least-norm feasible point).
+        seed: seed of the Sobol scrambling (deterministic results).
+        polish: how many of the best local minima a derivative-free search refines.
+        samples: size of the dense cover of the search box, rounded up to a power of 2.
+
+    Raises:
+        ModelError: bad arguments, or no feasible impulsive control exists.
+    """
+    t0 = time.perf_counter()
+    fam = double_support_family(
+        biped, qpos, qvel_b, qvel_a, hind=hind, landing=landing, mu=mu, approach=approach
+    )
+    p_feas = _feasible_point(fam)
+    start_points, radius = _starts(fam, p_feas, starts, samples, seed)
     results = []
-    for p_start in start_points:
-        res = scipy.optimize.minimize(
-            work, p_start, method="SLSQP", constraints=cons, options={"maxiter": 300, "ftol": 1e-12}
-        )
-        if np.all(gp @ res.x + gh >= -_FEAS_TOL):
-            results.append((work(res.x), res.x))
-    # SLSQP can stall on the kinks of |.|: polish the best few with a derivative-free search
-    polished = []
-    for w_val, p in sorted(results, key=lambda item: item[0])[:polish]:
-        nm = scipy.optimize.minimize(
-            lambda q: work(q) + 1e6 * np.sum(np.minimum(gp @ q + gh, 0.0) ** 2),
-            p,
-            method="Nelder-Mead",
-            options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 4000},
-        )
-        if np.all(gp @ nm.x + gh >= -_FEAS_TOL) and work(nm.x) < w_val:
-            polished.append((work(nm.x), nm.x))
-    start_values = np.array([w for w, _ in results])
+    with threadpoolctl.threadpool_limits(1):  # tiny dense problems: BLAS threads only contend
+        for p_start in start_points:
+            p = _local(fam, p_start)
+            if _feasible(fam, p)[0]:
+                results.append((float(fam.work(p)), p))
+        if not results:
+            raise ModelError(
+                "no local solve ended feasible; the impulsive double support has no solution"
+            )
+        start_values = np.array([w for w, _ in results])
+        polished = []
+        for w_val, p in sorted(results, key=lambda item: item[0])[:polish]:
+            q = _local(fam, p, ftol=1e-15)
+            if _feasible(fam, q)[0] and fam.work(q) < w_val:
+                polished.append((float(fam.work(q)), q))
     results += polished
-    if not results:
-        raise ModelError(
-            "no local solve ended feasible; the impulsive double support has no solution"
-        )
     results.sort(key=lambda item: item[0])
     best_w, best_p = results[0]
-    z = z0 + null @ best_p
-    im, ip = part(z, "I_minus"), part(z, "I_plus")
-    v_minus, v_plus = part(z, "qvel_minus"), part(z, "qvel_plus")
+    within = start_values <= best_w * (1 + 1e-6) + 1e-9
+    report = {
+        "equations": int(fam.system.a.shape[0]),
+        "unknowns": int(fam.system.a.shape[1]),
+        "rank": fam.rank,
+        "family_dimension": int(fam.basis.shape[1]),
+        "samples": int(2 ** int(np.ceil(np.log2(max(samples, 2))))),
+        "search_radius": radius,
+        "best_p_norm_inf": float(np.max(np.abs(best_p))),
+        "starts": len(start_points),
+        "feasible_local_minima": len(results),
+        "best_W": best_w,
+        "median_W": float(np.median(start_values)),
+        "worst_W": float(start_values.max()),
+        "spread_W": float(start_values.max() - best_w),
+        "starts_within_1e-6_of_best": int(np.sum(within)),
+        "polish_gain": float(start_values.min() - best_w),
+        "wall_time": time.perf_counter() - t0,
+    }
+    return _solution(fam, best_p, qpos, hind, landing, {"mu": mu, "approach": approach}, report)
+
+
+def _solution(
+    fam: Family, p: np.ndarray, qpos, hind: str, landing: str, options: dict, report: dict
+) -> DoubleSupportSolution:
+    blk, sysm = fam.system.blocks, fam.system
+    z = fam.z(p)
+    im, ip = z[blk["I_minus"]], z[blk["I_plus"]]
+    v_minus, v_plus = z[blk["qvel_minus"]], z[blk["qvel_plus"]]
+    dofs = fam.dofs
     terms = np.column_stack(
-        [impulse_work(im, vb, v_minus[dofs]), impulse_work(ip, v_plus[dofs], va)]
+        [impulse_work(im, fam.vb, v_minus[dofs]), impulse_work(ip, v_plus[dofs], fam.va)]
     )
-    slack = g @ z
+    slack = fam.g_p @ p + fam.g_0
+    qvel_b = sysm.qvel_b
     return DoubleSupportSolution(
         qpos=np.asarray(qpos, float).copy(),
         qvel_b=qvel_b.copy(),
         qvel_minus=v_minus.copy(),
         qvel_plus=v_plus.copy(),
-        qvel_a=qvel_a.copy(),
+        qvel_a=sysm.qvel_a.copy(),
         I_minus=im.copy(),
         I_plus=ip.copy(),
-        impulse_R1_minus=part(z, "R1_minus").copy(),
-        impulse_R2=part(z, "R2").copy(),
-        impulse_R2_plus=part(z, "R2_plus").copy(),
+        impulse_R1_minus=z[blk["R1_minus"]].copy(),
+        impulse_R2=z[blk["R2"]].copy(),
+        impulse_R2_plus=z[blk["R2_plus"]].copy(),
         W=float(terms.sum()),
         W_terms=terms,
         hind_takeoff_velocity=float(sysm.j1[1] @ v_plus),
         landing_velocity=float(sysm.j2[1] @ v_minus),
-        residual=float(np.max(np.abs(a @ z - c))),
-        margins={name: float(v) for name, v in zip(names, slack, strict=True)},
+        residual=float(np.max(np.abs(sysm.a @ z - sysm.c))),
+        margins={name: float(v) for name, v in zip(fam.names, slack, strict=True)},
         hind_tip=hind,
         landing_tip=landing,
-        options={"mu": mu, "approach": approach},
-        report={
-            "equations": int(a.shape[0]),
-            "unknowns": int(a.shape[1]),
-            "rank": rank,
-            "family_dimension": int(null.shape[1]),
-            "starts": len(start_points),
-            "feasible_local_minima": len(results),
-            "best_W": best_w,
-            "median_W": float(np.median(start_values)),
-            "worst_W": float(start_values.max()),
-            "starts_within_1e-6_of_best": int(np.sum(start_values <= best_w * (1 + 1e-6) + 1e-9)),
-            "wall_time": time.perf_counter() - t0,
-        },
+        options=options,
+        report=report,
     )
+
+
+def cross_check(
+    family: Family, *, radius: float, seed: int = 0, maxiter: int = 300
+) -> tuple[float, np.ndarray]:
+    """An independent global minimum: differential evolution over the box |p|_inf <= radius.
+
+    The inequalities enter as a `scipy.optimize.LinearConstraint`; the result is refined by
+    the same local solve. Returns ``(W, p)``. Slow (seconds): for tests and the bench.
+    """
+    dim = family.basis.shape[1]
+    de = scipy.optimize.differential_evolution(
+        family.work,
+        [(-radius, radius)] * dim,
+        constraints=scipy.optimize.LinearConstraint(family.g_p, -family.g_0, np.inf),
+        seed=seed,
+        maxiter=maxiter,
+        popsize=30,
+        tol=1e-12,
+        polish=False,
+        init="sobol",
+    )
+    with threadpoolctl.threadpool_limits(1):
+        p = _local(family, de.x)
+    if not _feasible(family, p)[0] or family.work(p) > family.work(de.x):
+        p = de.x
+    return float(family.work(p)), p
