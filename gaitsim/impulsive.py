@@ -565,8 +565,12 @@ def cross_check(
     the same local solve. Returns ``(W, p)``. Slow (seconds): for tests and the bench.
     """
     dim = family.basis.shape[1]
+
+    def batch(x: np.ndarray) -> np.ndarray:  # (dim, S) -> (S,)
+        return family.work(np.asarray(x).T)
+
     de = scipy.optimize.differential_evolution(
-        family.work,
+        batch,
         [(-radius, radius)] * dim,
         constraints=scipy.optimize.LinearConstraint(family.g_p, -family.g_0, np.inf),
         seed=seed,
@@ -575,6 +579,8 @@ def cross_check(
         tol=1e-12,
         polish=False,
         init="sobol",
+        vectorized=True,
+        updating="deferred",
     )
     with threadpoolctl.threadpool_limits(1):
         p = _local(family, de.x)

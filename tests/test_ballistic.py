@@ -127,8 +127,9 @@ def test_work_formula_and_its_global_minimum(biped, support):
     # sign-change case of eq. (10) by hand: rate from -1 to +3 under I = 2
     assert impulsive.impulse_work(2.0, -1.0, 3.0) == pytest.approx(2.0 * (1 + 9) / (2 * 4))
     assert impulsive.impulse_work(2.0, 1.0, 3.0) == pytest.approx(4.0)
-    # the spread: most starts reach the best value
-    assert support.report["starts_within_1e-6_of_best"] >= support.report["starts"] // 2
+    # the certificate: several starts (spread over the whole box) reach the best value
+    assert support.report["starts_within_1e-6_of_best"] >= 3
+    assert support.report["worst_W"] >= support.report["median_W"] >= support.W - 1e-9
 
 
 def test_finite_pulse_work_converges_to_the_impulsive_formula(biped, support):
@@ -225,3 +226,161 @@ def test_the_written_trajectory_validates_and_round_trips(ballistic_gait, tmp_pa
     assert np.allclose(step1.qpos[0], again.qpos[-1], atol=1e-8)
     assert np.allclose(step1.qvel[0], event.data["qvel_a"], atol=1e-12)
     assert step1.phases[0].contacts == ("right_tip",)
+
+
+# --- issue 17: the certified least-work double support -------------------------------------------
+@pytest.fixture(scope="module")
+def printed_step():
+    """The known point: `printed` set, L = 0.45 m, T = 0.50 s, a = 0."""
+    biped = models.load_model("aoustin7", params_set="printed")
+    return biped, ballistic.solve_ballistic(biped, L=0.45, T=0.5, arm_amplitude=0.0)
+
+
+def _solve(biped, step, solver=impulsive.solve_double_support, **kw):
+    return solver(
+        biped,
+        step.qpos[-1],
+        step.qvelT,
+        biped.mirror(step.qvel0),
+        hind="left_tip",
+        landing="right_tip",
+        **kw,
+    )
+
+
+def test_known_point_reaches_the_least_work_basin(printed_step):
+    """printed, L 0.45, T 0.5, a 0: W = 56.65 J (the former solver stopped at 110.27 J)."""
+    biped, step = printed_step
+    ds = _solve(biped, step)
+    assert ds.W == pytest.approx(56.65, rel=1e-3)
+    for name in ("R1_minus_z >= 0", "R2_z >= 0", "R2_plus_z >= 0", "hind tip takeoff v_z >= 0"):
+        assert ds.margins[name] > 1e-3, name  # every constraint holds with slack
+    assert ds.impulse_R1_minus[1] > 0 and ds.impulse_R2[1] > 0 and ds.impulse_R2_plus[1] > 0
+    assert ds.hind_takeoff_velocity > 0
+    assert ds.residual < 1e-9
+    # the certificate: several starts reach the best value, and the best is inside the box
+    assert ds.report["starts_within_1e-6_of_best"] >= 3
+    assert ds.report["best_p_norm_inf"] < 0.5 * ds.report["search_radius"]
+
+
+def test_global_solve_is_never_worse_than_the_former_solver(biped, step, printed_step):
+    import legacy_double_support
+
+    cases = [(biped, step, {}), (*printed_step, {}), (biped, step, {"mu": 1.0})]
+    for b, s, kw in cases:
+        new = _solve(b, s, **kw)
+        old = _solve(b, s, solver=legacy_double_support.solve_double_support, starts=16, **kw)
+        assert new.W <= old.W * (1 + 1e-9) + 1e-9, (b.variant, kw, new.W, old.W)
+        assert min(new.margins.values()) >= -1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("params_set", "T", "a_deg"),
+    [
+        ("winter", 0.45, 60.0),
+        ("winter", 0.45, 88.0),
+        ("decimal", 0.5, 84.0),
+        ("printed", 0.55, 48.0),
+    ],
+)
+def test_global_solve_against_former_solver_and_differential_evolution(params_set, T, a_deg):
+    import legacy_double_support
+
+    b = models.load_model("aoustin7", params_set=params_set)
+    s = ballistic.solve_ballistic(b, L=0.45, T=T, arm_amplitude=np.radians(a_deg))
+    new = _solve(b, s)
+    old = _solve(b, s, solver=legacy_double_support.solve_double_support, starts=16)
+    assert new.W <= old.W * (1 + 1e-9) + 1e-9
+    fam = impulsive.double_support_family(
+        b, s.qpos[-1], s.qvelT, b.mirror(s.qvel0), hind="left_tip", landing="right_tip"
+    )
+    w_de, _ = impulsive.cross_check(fam, radius=new.report["search_radius"], seed=1)
+    assert new.W <= w_de * (1 + 1e-6)  # an independent global method finds nothing lower
+
+
+def test_cross_check_by_differential_evolution_agrees(printed_step):
+    biped, step = printed_step
+    ds = _solve(biped, step)
+    fam = impulsive.double_support_family(
+        biped,
+        step.qpos[-1],
+        step.qvelT,
+        biped.mirror(step.qvel0),
+        hind="left_tip",
+        landing="right_tip",
+    )
+    w_de, p_de = impulsive.cross_check(fam, radius=ds.report["search_radius"], maxiter=150)
+    assert w_de == pytest.approx(ds.W, rel=1e-6)
+    assert fam.work(p_de) == pytest.approx(w_de)
+
+
+def test_analytic_gradient_equals_central_differences(biped, support):
+    fam = impulsive.double_support_family(
+        biped, support.qpos, support.qvel_b, support.qvel_a, hind="left_tip", landing="right_tip"
+    )
+    rng = np.random.default_rng(3)
+    checked = 0
+    for p in rng.normal(scale=5.0, size=(40, 5)):
+        w, grad = impulsive.work_and_gradient(fam, p)
+        s_imp, o_imp, s_rate, o_rate, fixed = fam.terms
+        if np.min(np.abs(s_imp @ p + o_imp)) < 1e-3:  # too near a kink |I_i| = 0
+            continue
+        h = 1e-6
+        fd = np.array([(fam.work(p + h * e) - fam.work(p - h * e)) / (2 * h) for e in np.eye(5)])
+        assert np.allclose(grad, fd, rtol=1e-6, atol=1e-6), (grad, fd)
+        checked += 1
+    assert checked >= 30
+    # the batch form equals the single-point form
+    pts = rng.normal(size=(7, 5))
+    wb, gb = impulsive.work_and_gradient(fam, pts)
+    for i, p in enumerate(pts):
+        w1, g1 = impulsive.work_and_gradient(fam, p)
+        assert wb[i] == pytest.approx(w1) and np.allclose(gb[i], g1)
+
+
+def test_family_basis_is_orthonormal_in_the_pre_impact_velocity(biped, support):
+    fam = impulsive.double_support_family(
+        biped, support.qpos, support.qvel_b, support.qvel_a, hind="left_tip", landing="right_tip"
+    )
+    nv = fam.basis[fam.system.blocks["qvel_minus"]]
+    assert np.allclose(nv.T @ nv, np.eye(5), atol=1e-10)
+    for p in np.random.default_rng(0).normal(size=(5, 5)):
+        z = fam.z(p)
+        assert np.max(np.abs(fam.system.a @ z - fam.system.c)) < 1e-9  # eqs (4)-(7) hold
+
+
+def test_sped_up_bvp_gives_the_former_solutions():
+    """qvel0 of the former solver (dense solves, fresh FD Jacobians; tests/testdata) to 1e-9."""
+    import json
+    from pathlib import Path
+
+    ref = json.loads((Path(__file__).parent / "testdata/ballistic_bvp_reference.json").read_text())
+    for case in ref["cases"]:
+        b = models.load_model("aoustin7", params_set=case["params_set"])
+        s = ballistic.solve_ballistic(
+            b, L=0.45, T=0.5, arm_amplitude=np.radians(case["arm_amplitude_deg"])
+        )
+        assert np.max(np.abs(s.qvel0 - np.asarray(case["qvel0"]))) < 1e-9
+        assert s.residual < 1e-8
+
+
+def test_warm_start_reuses_the_jacobian_and_gives_the_cold_solution(biped, step):
+    a2 = A + np.radians(4.0)
+    warm = ballistic.solve_ballistic(biped, L=L, T=T, arm_amplitude=a2, warm_start=step)
+    cold = ballistic.solve_ballistic(biped, L=L, T=T, arm_amplitude=a2)
+    assert warm.report["warm_start"] and warm.report["fresh_jacobians"] == 0
+    assert np.max(np.abs(warm.qvel0 - cold.qvel0)) < 1e-9
+
+
+def test_stance_dynamics_factorised_solve_matches_mujoco(biped):
+    dyn = ballistic.StanceDynamics(biped, "left_tip")
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        th, thd = rng.normal(scale=0.3, size=7), rng.normal(scale=2.0, size=7)
+        qacc, lam = dyn.accel(th, thd)
+        q, v = dyn.full_state(th, thd)
+        fwd = dynamics.forward_dynamics(
+            biped, dynamics.state(biped, q, v), np.zeros(biped.nu), ("left_tip",)
+        )
+        assert np.allclose(fwd.qacc, qacc, atol=1e-9) and np.allclose(fwd.forces[0], lam, atol=1e-8)

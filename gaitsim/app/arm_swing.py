@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -18,7 +19,15 @@ import numpy as np
 from gaitsim.app import plans
 from gaitsim.app import sweep as executor
 
-__all__ = ["optimal_amplitude", "run_curve", "sweep"]
+__all__ = [
+    "STUDY_COLUMNS",
+    "load_study",
+    "optimal_amplitude",
+    "run_curve",
+    "run_study",
+    "study_curve",
+    "sweep",
+]
 
 
 def sweep(
@@ -121,3 +130,197 @@ def optimal_amplitude(rows: Sequence[dict[str, Any]]) -> tuple[float, float, str
         return float(a[i]), float(w[i]), "interior"
     a_opt = -coef[1] / (2 * coef[0])
     return float(a_opt), float(np.polyval(coef, a_opt)), "interior"
+
+
+# --- the committed study (results/aoustin7_arm_swing*.csv) ---------------------------------------
+STUDY_CURVES = ((0.45, 0.45), (0.45, 0.5), (0.45, 0.55), (0.4, 0.5), (0.5, 0.5))  # (L m, T s)
+STUDY_AMPLITUDES = tuple(float(a) for a in range(0, 121, 4))  # a = q6(0), deg
+STUDY_OPTIONS = {
+    "paper": {"mu": None, "approach": False},
+    "physical": {"mu": 1.0, "approach": True},
+}
+STUDY_COLUMNS = (
+    "params_set",
+    "L",
+    "T",
+    "arm_amplitude_deg",
+    "status",
+    "W",
+    "admissible",
+    "min_normal_force",
+    "min_clearance",
+    "com_excursion",
+    "max_friction_ratio",
+    "impulse_friction_ratio",
+    "endpoint_residual",
+    "residual_eqs_4_7",
+    "starts_at_best",
+    "starts",
+    "wall_time",
+    "error",
+)
+
+
+def _ds_row(biped, step, options: dict[str, Any], starts: int) -> dict[str, Any]:
+    from gaitsim import impulsive
+    from gaitsim.errors import GaitsimError
+
+    t0 = time.perf_counter()
+    try:
+        ds = impulsive.solve_double_support(
+            biped,
+            step.qpos[-1],
+            step.qvelT,
+            biped.mirror(step.qvel0),
+            hind="left_tip",
+            landing="right_tip",
+            starts=starts,
+            **options,
+        )
+    except GaitsimError as exc:
+        return {"status": "infeasible", "error": str(exc), "starts": starts}
+    ratios = [
+        abs(v[0]) / v[1] if v[1] > 0 else float("inf")
+        for v in (ds.impulse_R1_minus, ds.impulse_R2, ds.impulse_R2_plus)
+    ]
+    return {
+        "status": "ok",
+        "W": ds.W,
+        "impulse_friction_ratio": max(ratios),
+        "residual_eqs_4_7": ds.residual,
+        "starts_at_best": ds.report["starts_within_1e-6_of_best"],
+        "starts": ds.report["starts"],
+        "W_median_of_starts": ds.report["median_W"],
+        "W_worst_of_starts": ds.report["worst_W"],
+        "ds_wall_time": time.perf_counter() - t0,
+    }
+
+
+def study_curve(
+    params_set: str, L: float, T: float, amplitudes_deg: Sequence[float], *, starts: int = 24
+) -> dict[str, list[dict[str, Any]]]:
+    """One W(a) curve for every option set of `STUDY_OPTIONS`, one BVP per amplitude.
+
+    The amplitudes are solved in order, each BVP warm-started from the previous solution (and
+    its Broyden Jacobian); a failed BVP records its error and the next amplitude starts cold.
+    Returns ``{option name: rows}`` with the columns of `STUDY_COLUMNS` (plus the spread of the
+    double-support starts).
+    """
+    from gaitsim import models
+    from gaitsim.errors import GaitsimError
+    from gaitsim.gaits import ballistic
+
+    biped = models.load_model("aoustin7", params_set=params_set)
+    out: dict[str, list[dict[str, Any]]] = {name: [] for name in STUDY_OPTIONS}
+    warm = None
+    for a in amplitudes_deg:
+        base = {"params_set": params_set, "L": L, "T": T, "arm_amplitude_deg": float(a)}
+        t0 = time.perf_counter()
+        try:
+            step = ballistic.solve_ballistic(
+                biped, L=L, T=T, arm_amplitude=float(np.radians(a)), warm_start=warm
+            )
+        except GaitsimError as exc:
+            warm = None
+            for rows in out.values():
+                rows.append({**base, "status": "failed", "error": str(exc), "starts": starts})
+            continue
+        warm = step
+        bvp_time = time.perf_counter() - t0
+        motion = {
+            "admissible": bool(step.admissible),
+            "min_normal_force": step.min_normal_force,
+            "min_clearance": step.min_clearance,
+            "com_excursion": step.com_excursion,
+            "max_friction_ratio": float(
+                np.max(np.abs(step.ground_force[:, 0]) / step.ground_force[:, 1])
+            ),
+            "endpoint_residual": step.residual,
+        }
+        for name, options in STUDY_OPTIONS.items():
+            ds = _ds_row(biped, step, options, starts)
+            row = {**base, **motion, **ds, "bvp_wall_time": bvp_time}
+            row["wall_time"] = bvp_time + ds.get("ds_wall_time", 0.0)
+            out[name].append(row)
+    return out
+
+
+def run_study(
+    out_dir: str | os.PathLike[str],
+    *,
+    params_sets: Sequence[str] = ("decimal", "printed", "winter"),
+    curves: Sequence[tuple[float, float]] = STUDY_CURVES,
+    amplitudes_deg: Sequence[float] = STUDY_AMPLITUDES,
+    workers: int = 2,
+    starts: int = 24,
+) -> dict[str, Path]:
+    """Runs the arm-swing study and writes its two CSVs atomically into ``out_dir``.
+
+    ``aoustin7_arm_swing.csv``: the paper's double support (no friction cone, no approach);
+    ``aoustin7_arm_swing_physical.csv``: mu = 1 and the approach condition.
+
+    Returns the written paths by option name.
+    """
+    import concurrent.futures
+
+    jobs = [(s, L, T) for s in params_sets for L, T in curves]
+    results: dict[tuple, dict[str, list[dict[str, Any]]]] = {}
+    if workers <= 1:
+        for job in jobs:
+            results[job] = study_curve(*job, amplitudes_deg, starts=starts)
+    else:
+        with concurrent.futures.ProcessPoolExecutor(workers) as pool:
+            futures = {
+                pool.submit(study_curve, *job, list(amplitudes_deg), starts=starts): job
+                for job in jobs
+            }
+            for fut in concurrent.futures.as_completed(futures):
+                results[futures[fut]] = fut.result()
+    paths = {}
+    for name in STUDY_OPTIONS:
+        rows = [r for job in jobs for r in results[job][name]]
+        suffix = "" if name == "paper" else f"_{name}"
+        paths[name] = _write_rows(Path(out_dir) / f"aoustin7_arm_swing{suffix}.csv", rows)
+    return paths
+
+
+def _write_rows(path: Path, rows: list[dict[str, Any]]) -> Path:
+    import csv
+    import io
+
+    from gaitsim.atomic import write_text_atomic
+
+    extra = [k for r in rows for k in r if k not in STUDY_COLUMNS]
+    fields = list(STUDY_COLUMNS) + list(dict.fromkeys(extra))
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: _fmt(v) for k, v in r.items()})
+    write_text_atomic(path, buf.getvalue())
+    return path
+
+
+def _fmt(v: Any) -> Any:
+    if isinstance(v, float):
+        return f"{v:.10g}"
+    return v
+
+
+def load_study(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """Reads a study CSV back: numbers as floats, ``admissible`` as bool."""
+    import csv
+
+    rows = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            row: dict[str, Any] = {}
+            for k, v in r.items():
+                if k in ("params_set", "status", "error"):
+                    row[k] = v
+                elif k == "admissible":
+                    row[k] = v == "True"
+                else:
+                    row[k] = float(v) if v not in ("", None) else float("nan")
+            rows.append(row)
+    return rows

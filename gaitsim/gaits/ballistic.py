@@ -31,6 +31,7 @@ from typing import Any
 import mujoco
 import numpy as np
 import scipy.integrate
+import threadpoolctl
 
 from gaitsim import dynamics, impulsive
 from gaitsim.errors import GaitsimError, ModelError
@@ -48,8 +49,9 @@ __all__ = [
 BRANCHES = ("knee-forward", "knee-backward", "symmetric")
 _RTOL = 1e-12  # DOP853 relative tolerance of the final integration
 _ATOL = 1e-12
-_RTOL_JAC = 1e-9  # tolerance of the finite-difference segment Jacobians
-_RTOL_COARSE = 1e-9  # Newton residuals until the defects fall below 1e-6
+_JAC_STEPS = 6  # fixed RK4 steps per segment of the finite-difference segment Jacobians
+_RTOL_COARSE = 1e-9  # Newton residuals until the defects fall below _SWITCH
+_SWITCH = 1e-8  # rad, rad/s
 _FD_STEP = 1e-6  # rad/s
 _SAMPLE_DT = 1e-3  # s, dense output sampling
 
@@ -122,9 +124,9 @@ class StanceDynamics:
         self.generalized_ctrl = biped.actuation_matrix @ ctrl
         self._jac = np.zeros((3, biped.nv))
         self._jacdot = np.zeros((3, biped.nv))
-        self._mass = np.zeros((biped.nv, biped.nv))
         self._bias = np.zeros(biped.nv)
-        self._stack = np.zeros((biped.nv, 3))
+        self._stack = np.zeros((3, biped.nv))
+        self._minv = np.zeros((3, biped.nv))
         self._springs = bool(np.any(self.model.jnt_stiffness))
         self.nfev = 0
 
@@ -150,7 +152,7 @@ class StanceDynamics:
         d.qvel[:2] = -jac[:, 2:] @ thd
         d.qvel[2:] = thd
         mujoco.mj_crb(m, d)
-        mujoco.mj_fullM(m, d, self._mass)
+        mujoco.mj_factorM(m, d)  # sparse L^T D L of M, reused by the three solves below
         mujoco.mj_comVel(m, d)
         mujoco.mj_rne(m, d, 0, self._bias)
         rhs = self.generalized_ctrl - self._bias
@@ -159,12 +161,18 @@ class StanceDynamics:
             rhs = rhs + d.qfrc_passive
         mujoco.mj_jacDot(m, d, self._jacdot, None, d.site_xpos[self.site], self.body)
         jdq = self._jacdot[::2] @ d.qvel
-        self._stack[:, :2] = jac.T
-        self._stack[:, 2] = rhs
-        minv = np.linalg.solve(self._mass, self._stack)
-        lam = np.linalg.solve(jac @ minv[:, :2], -jdq - jac @ minv[:, 2])
+        self._stack[:2] = jac
+        self._stack[2] = rhs
+        mujoco.mj_solveM(m, d, self._minv, self._stack)  # M^-1 [J^T, rhs], rows
+        # 2 x 2 Schur complement J M^-1 J^T, solved in closed form
+        s = jac @ self._minv[:2].T
+        b = -jdq - jac @ self._minv[2]
+        det = s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]
+        lam = np.array(
+            [(s[1, 1] * b[0] - s[0, 1] * b[1]) / det, (s[0, 0] * b[1] - s[1, 0] * b[0]) / det]
+        )
         self.nfev += 1
-        return minv[:, 2] + minv[:, :2] @ lam, lam
+        return self._minv[2] + lam @ self._minv[:2], lam
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         """First-order reduced dynamics, y = (th, thd) (14,)."""
@@ -173,6 +181,21 @@ class StanceDynamics:
         out[:n] = y[n:]
         out[n:] = self.accel(y[:n], y[n:])[0][2:]
         return out
+
+    def rk4(self, y: np.ndarray, t0: float, t1: float, steps: int) -> np.ndarray:
+        """The state at ``t1`` from ``y`` at ``t0`` by ``steps`` classical RK4 steps.
+
+        A fixed step sequence makes the flow a smooth map of ``y``, so its finite differences
+        carry no step-size-control noise (the segment Jacobians of the shooting Newton).
+        """
+        h = (t1 - t0) / steps
+        for _ in range(steps):
+            k1 = self.rhs(0.0, y)
+            k2 = self.rhs(0.0, y + h / 2 * k1)
+            k3 = self.rhs(0.0, y + h / 2 * k2)
+            k4 = self.rhs(0.0, y + h * k3)
+            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return y
 
     def flow(
         self, y: np.ndarray, t0: float, t1: float, *, rtol: float = _RTOL, dense: bool = False
@@ -314,6 +337,39 @@ def solve_ballistic(
     Size: the shooting BVP with its branch choice, continuation and admissibility report;
     the steps share the segment state and are easier to follow in order.
     """
+    with threadpoolctl.threadpool_limits(1):  # 9 x 9 and 105 x 105 solves: threads only contend
+        return _solve_ballistic(
+            biped,
+            L=L,
+            T=T,
+            arm_amplitude=arm_amplitude,
+            branch=branch,
+            stance=stance,
+            tol=tol,
+            warm_start=warm_start,
+            segments=segments,
+            max_iter=max_iter,
+        )
+
+
+def _solve_ballistic(
+    biped: Biped,
+    *,
+    L: float,
+    T: float,
+    arm_amplitude: float,
+    branch: str,
+    stance: str,
+    tol: float,
+    warm_start: BallisticSolution | Mapping[str, Any] | None,
+    segments: int,
+    max_iter: int,
+) -> BallisticSolution:
+    """`solve_ballistic` under a one-thread BLAS.
+
+    Size: the shooting BVP with its branch choice, continuation and admissibility report;
+    the steps share the segment state and are easier to follow in order.
+    """
     stance_site, swing_site = _check_model(biped)
     if stance == "right":
         stance_site, swing_site = swing_site, stance_site
@@ -367,13 +423,13 @@ def solve_ballistic(
         row = 0
         for k in range(segments):
             nrow = 2 * n if k < segments - 1 else n
-            base = dyn.flow(ys[k], nodes[k], nodes[k + 1], rtol=_RTOL_JAC).y[:nrow, -1]
+            base = dyn.rk4(ys[k], nodes[k], nodes[k + 1], _JAC_STEPS)[:nrow]
             first = n if k == 0 else 0  # the first segment varies only the velocities
             col0 = 0 if k == 0 else n + 2 * n * (k - 1)
             for c in range(2 * n - first):
                 dy = np.zeros(2 * n)
                 dy[first + c] = _FD_STEP
-                moved = dyn.flow(ys[k] + dy, nodes[k], nodes[k + 1], rtol=_RTOL_JAC).y[:nrow, -1]
+                moved = dyn.rk4(ys[k] + dy, nodes[k], nodes[k + 1], _JAC_STEPS)[:nrow]
                 jac[row : row + nrow, col0 + c] = (moved - base) / _FD_STEP
             if k < segments - 1:
                 jac[row : row + nrow, n + 2 * n * k : n + 2 * n * (k + 1)] -= np.eye(2 * n)
@@ -381,19 +437,24 @@ def solve_ballistic(
         return jac
 
     history: list[float] = []
+    jac = None
+    if warm_start is not None and not isinstance(warm_start, Mapping):
+        w_jac = warm_start.report.get("jacobian")
+        if w_jac is not None and w_jac.shape == (x.size, x.size) and warm_start.T == T:
+            jac = w_jac.copy()  # the neighbour's Broyden Jacobian: no finite differences
     rtol = _RTOL_COARSE  # coarse integration while far from the solution, then tight
     r, _ = residual(x, rtol)
-    jac = None
+    jac_fresh = 0
     for _ in range(max_iter):
         history.append(float(np.max(np.abs(r))))
-        if rtol > _RTOL and history[-1] < 1e-6:
+        if rtol > _RTOL and history[-1] < _SWITCH:
             rtol = _RTOL
             r, _ = residual(x, rtol)
             history[-1] = float(np.max(np.abs(r)))
         if history[-1] <= 1e-11:
             break
         if jac is None:
-            jac = jacobian(x)
+            jac, jac_fresh = jacobian(x), jac_fresh + 1
         step = np.linalg.solve(jac, -r)
         lam = 1.0
         while True:
@@ -413,7 +474,8 @@ def solve_ballistic(
     defect = float(np.max(np.abs(r)))
     # single-shooting polish of the initial velocity with the chained segment sensitivities
     w = x[:n].copy()
-    err = dyn.flow(np.r_[th0, w], 0.0, T).y[:n, -1] - th_t
+    motion = dyn.flow(np.r_[th0, w], 0.0, T, dense=True)
+    err = motion.y[:n, -1] - th_t
     endpoint = float(np.max(np.abs(err)))
     polish = [endpoint]
     # the Broyden-updated Jacobian first; a fresh finite-difference one only if that stalls
@@ -422,17 +484,22 @@ def solve_ballistic(
     for _ in range(4):
         if endpoint <= 0.01 * tol:
             break
-        if sens is None or (len(polish) > 1 and polish[-1] >= polish[-2] and not fresh):
+        stalled = len(polish) > 1 and polish[-1] >= polish[-2]
+        if sens is None or (stalled and not fresh):
+            if endpoint <= tol:
+                break  # converged: a fresh Jacobian (the costliest step) would only polish
             sens, fresh = _chain_sensitivity(jacobian(x), n, segments), True
+            jac_fresh += 1
         trial = w - np.linalg.solve(sens, err)
-        err_trial = dyn.flow(np.r_[th0, trial], 0.0, T).y[:n, -1] - th_t
+        trial_motion = dyn.flow(np.r_[th0, trial], 0.0, T, dense=True)
+        err_trial = trial_motion.y[:n, -1] - th_t
         e_trial = float(np.max(np.abs(err_trial)))
         if e_trial >= endpoint:
             if fresh:
                 break
             polish.append(endpoint)  # stalled: retry once with a fresh Jacobian
             continue
-        w, err, endpoint = trial, err_trial, e_trial
+        w, err, endpoint, motion = trial, err_trial, e_trial, trial_motion
         polish.append(endpoint)
     x[:n] = w
     report: dict = {
@@ -444,6 +511,8 @@ def solve_ballistic(
         "endpoint_residual": endpoint,
         "polish_history": polish,
         "warm_start": warm_start is not None,
+        "fresh_jacobians": jac_fresh,
+        "jacobian": jac,  # the final Broyden Jacobian, reused by a warm-started neighbour
     }
     if endpoint > tol:
         raise BallisticError(
@@ -451,15 +520,10 @@ def solve_ballistic(
             f" for L={L}, T={T}, a={arm_amplitude}"
             f" (defects {[f'{h:.1e}' for h in history]})"
         )
-    # dense samples: the multiple-shooting segments (continuous to the defect level)
-    ys = states(x)
+    # dense samples: the single integration from X-dot^a whose endpoint error is `residual`
     count = int(round(T / _SAMPLE_DT))
     t = np.linspace(0.0, T, count + 1)
-    y = np.empty((2 * n, t.size))
-    for k in range(segments):
-        seg = dyn.flow(ys[k], nodes[k], nodes[k + 1], rtol=_RTOL, dense=True)
-        mask = (t >= nodes[k]) & (t <= nodes[k + 1])
-        y[:, mask] = seg.sol(t[mask])
+    y = motion.sol(t)
     qpos = np.empty((t.size, biped.nq))
     qvel = np.empty((t.size, biped.nv))
     qacc = np.empty((t.size, biped.nv))
