@@ -197,12 +197,19 @@ def _ds_row(biped, step, options: dict[str, Any], starts: int) -> dict[str, Any]
 
 
 def study_curve(
-    params_set: str, L: float, T: float, amplitudes_deg: Sequence[float], *, starts: int = 24
+    params_set: str,
+    L: float,
+    T: float,
+    amplitudes_deg: Sequence[float],
+    *,
+    starts: int = 24,
+    option_names: Sequence[str] = tuple(STUDY_OPTIONS),
 ) -> dict[str, list[dict[str, Any]]]:
     """One W(a) curve for every option set of `STUDY_OPTIONS`, one BVP per amplitude.
 
     The amplitudes are solved in order, each BVP warm-started from the previous solution (and
     its Broyden Jacobian); a failed BVP records its error and the next amplitude starts cold.
+    ``option_names`` picks the double supports solved per BVP (keys of `STUDY_OPTIONS`).
     Returns ``{option name: rows}`` with the columns of `STUDY_COLUMNS` (plus the spread of the
     double-support starts).
     """
@@ -211,7 +218,7 @@ def study_curve(
     from gaitsim.gaits import ballistic
 
     biped = models.load_model("aoustin7", params_set=params_set)
-    out: dict[str, list[dict[str, Any]]] = {name: [] for name in STUDY_OPTIONS}
+    out: dict[str, list[dict[str, Any]]] = {name: [] for name in option_names}
     warm = None
     for a in amplitudes_deg:
         base = {"params_set": params_set, "L": L, "T": T, "arm_amplitude_deg": float(a)}
@@ -237,8 +244,8 @@ def study_curve(
             ),
             "endpoint_residual": step.residual,
         }
-        for name, options in STUDY_OPTIONS.items():
-            ds = _ds_row(biped, step, options, starts)
+        for name in option_names:
+            ds = _ds_row(biped, step, STUDY_OPTIONS[name], starts)
             row = {**base, **motion, **ds, "bvp_wall_time": bvp_time}
             row["wall_time"] = bvp_time + ds.get("ds_wall_time", 0.0)
             out[name].append(row)
@@ -253,21 +260,35 @@ def run_study(
     amplitudes_deg: Sequence[float] = STUDY_AMPLITUDES,
     workers: int = 2,
     starts: int = 24,
+    progress: bool = False,
 ) -> dict[str, Path]:
     """Runs the arm-swing study and writes its two CSVs atomically into ``out_dir``.
 
     ``aoustin7_arm_swing.csv``: the paper's double support (no friction cone, no approach);
     ``aoustin7_arm_swing_physical.csv``: mu = 1 and the approach condition.
 
-    Returns the written paths by option name.
+    Each finished curve is also kept in ``out_dir/.study_partial/`` (JSON). Returns the
+    written paths by option name.
     """
     import concurrent.futures
 
-    jobs = [(s, L, T) for s in params_sets for L, T in curves]
+    from gaitsim import jsonio
+    from gaitsim.atomic import write_text_atomic
+
+    jobs = [(s, L, T) for L, T in curves for s in params_sets]
     results: dict[tuple, dict[str, list[dict[str, Any]]]] = {}
+    partial = Path(out_dir) / ".study_partial"
+    partial.mkdir(parents=True, exist_ok=True)
+
+    def done(job: tuple, res: dict[str, list[dict[str, Any]]]) -> None:
+        results[job] = res
+        write_text_atomic(partial / ("_".join(map(str, job)) + ".json"), jsonio.dumps(res))
+        if progress:
+            print(f"curve {job} done ({len(results)}/{len(jobs)})", flush=True)
+
     if workers <= 1:
         for job in jobs:
-            results[job] = study_curve(*job, amplitudes_deg, starts=starts)
+            done(job, study_curve(*job, amplitudes_deg, starts=starts))
     else:
         with concurrent.futures.ProcessPoolExecutor(workers) as pool:
             futures = {
@@ -275,7 +296,7 @@ def run_study(
                 for job in jobs
             }
             for fut in concurrent.futures.as_completed(futures):
-                results[futures[fut]] = fut.result()
+                done(futures[fut], fut.result())
     paths = {}
     for name in STUDY_OPTIONS:
         rows = [r for job in jobs for r in results[job][name]]
