@@ -17,10 +17,24 @@ non-negative vertical impulsive reactions and an upward hind-tip velocity after 
 (take-off); optionally friction cones |I_x| <= mu I_z on the three impulsive reactions and an
 ``approach`` condition (the landing tip moves toward the floor just before the passive impact).
 
-W is non-smooth and non-convex (products of affine functions inside absolute values), so the
-minimum is found by many local solves from a spread of starts (a scrambled Sobol design over
-a box around the least-norm feasible point), and the report carries the spread of the local
-minima: how many starts reached the best value within 1e-6 relative.
+W is piecewise smooth and non-convex (|I_i| times a rate term, eq. 10), so the global minimum is
+searched, not assumed (`solve_double_support`):
+
+1. the family is parameterised in a basis orthonormal in the pre-impact velocity X-dot^-
+   (every other unknown is an affine function of it), with p = 0 the member whose X-dot^- is
+   nearest X-dot^b: a unit of p is 1 rad/s of joint rate, whatever the impulse units;
+2. a dense scrambled Sobol cover of the box |p|_inf <= `search_radius` (4 x the largest joint
+   rate before or after, at least twice the least-norm feasible point) is evaluated batched;
+3. local solves start from the least-norm feasible point (an LP) and the best feasible points of
+   the cover; each solves the C^1 epigraph form min sum_i t_i phi_i(p), t_i >= +-I_i(p), with
+   the analytic gradient (`work_and_gradient`; phi_i is C^1, only |I_i| has kinks);
+4. the best few minima are re-solved at a tighter tolerance.
+
+The report is the certificate: how many starts reached the best value (within 1e-6 relative),
+the median and worst local minima, and where the best point lies in the box (it must be inside,
+away from its faces). `cross_check` is an independent global method (differential evolution
+over the same box) for tests and benchmarks. This is numerical evidence, not a proof of global
+optimality.
 """
 
 from __future__ import annotations
