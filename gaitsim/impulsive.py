@@ -35,6 +35,9 @@ the median and worst local minima, and where the best point lies in the box (it 
 away from its faces). `cross_check` is an independent global method (differential evolution
 over the same box) for tests and benchmarks. This is numerical evidence, not a proof of global
 optimality.
+
+Size: the linear system, its family, the search and the certificate are one algorithm; split,
+each part would only be called from the others.
 """
 
 from __future__ import annotations

@@ -19,6 +19,9 @@ in three kinds (branches):
 
 Coordinates: MuJoCo ``qpos``/``qvel`` of the `Biped`; the reduced coordinates are
 ``qpos[2:]`` (``rooty`` and the six joints), the stance tip is at the world origin.
+
+Size: the stance dynamics, the shooting BVP and the finite-pulse check of the impulsive model
+share `StanceDynamics` and its integrators.
 """
 
 from __future__ import annotations
