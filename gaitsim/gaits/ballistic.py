@@ -4,9 +4,9 @@ With zero torque and the stance tip fixed, find the initial velocity that carrie
 the boundary configuration X(0) (legs straight, tips a half step L apart, trunk vertical,
 arms at q6 = a, q7 = -a) to the mirrored configuration X(T) in time T. The boundary value
 problem is solved in the 7 angles of the biped (the hip position follows from the fixed tip):
-a collocation solve (`scipy.integrate.solve_bvp`) finds the basin from a shaped initial guess,
-then Newton shooting on MuJoCo's constrained dynamics, integrated with DOP853 at rtol 1e-12,
-drives the endpoint residual below 1e-8.
+multiple shooting (8 segments) from a shaped initial guess or a neighbouring solution, Newton
+with Broyden updates on MuJoCo's constrained dynamics (DOP853, rtol 1e-9 then 1e-12), then a
+single-shooting polish drives the endpoint residual of one integration below 1e-8.
 
 The problem is symmetric under reflection x -> -x combined with time reversal, so solutions come
 in three kinds (branches):
@@ -313,9 +313,10 @@ def solve_ballistic(
     """Solves the ballistic boundary value problem of one half step by multiple shooting.
 
     The unknowns are the initial angular velocities and the reduced states at ``segments - 1``
-    interior nodes; Newton's method (finite-difference Jacobian of each segment's flow at rtol
-    1e-10, then Broyden updates; damped by halving) drives the continuity defects and the final
-    configuration error to ~1e-12. The reported ``residual`` is the endpoint error of one single
+    interior nodes; Newton's method (a finite-difference Jacobian of fixed-step RK4 segment maps,
+    or a warm start's Broyden Jacobian, then Broyden updates; damped by halving) drives the
+    continuity defects and the final configuration error to ~1e-12 (DOP853 at rtol 1e-9 until
+    they fall below 1e-8, then 1e-12). The reported ``residual`` is the endpoint error of one single
     integration from the initial state over [0, T] at rtol 1e-12, the honest figure: the flow
     amplifies initial errors by up to ~1e4 (the largest singular value of the shooting map).
 
