@@ -330,7 +330,8 @@ def solve_ballistic(
         tol: required endpoint residual on the 7 angles, rad.
         warm_start: a neighbouring solution (continuation) whose node states seed the Newton
             iteration instead of the shaped guess; a `BallisticSolution` or a mapping with its
-            ``t``, ``qpos``, ``qvel`` samples and ``T``.
+            ``t``, ``qpos``, ``qvel`` samples and ``T`` (and optionally ``jacobian``, its
+            ``report["jacobian"]``, reused when T and the segments are the same).
         segments: number of shooting segments.
         max_iter: Newton iterations.
 
@@ -442,9 +443,13 @@ def _solve_ballistic(
 
     history: list[float] = []
     jac = None
-    if warm_start is not None and not isinstance(warm_start, Mapping):
-        w_jac = warm_start.report.get("jacobian")
-        if w_jac is not None and w_jac.shape == (x.size, x.size) and warm_start.T == T:
+    if warm_start is not None:
+        if isinstance(warm_start, Mapping):
+            w_jac, w_T = warm_start.get("jacobian"), float(warm_start["T"])
+        else:
+            w_jac, w_T = warm_start.report.get("jacobian"), warm_start.T
+        w_jac = None if w_jac is None else np.asarray(w_jac, float)
+        if w_jac is not None and w_jac.shape == (x.size, x.size) and w_T == T:
             jac = w_jac.copy()  # the neighbour's Broyden Jacobian: no finite differences
     rtol = _RTOL_COARSE  # coarse integration while far from the solution, then tight
     r, _ = residual(x, rtol)
