@@ -384,3 +384,34 @@ def test_stance_dynamics_factorised_solve_matches_mujoco(biped):
             biped, dynamics.state(biped, q, v), np.zeros(biped.nu), ("left_tip",)
         )
         assert np.allclose(fwd.qacc, qacc, atol=1e-9) and np.allclose(fwd.forces[0], lam, atol=1e-8)
+
+
+def test_committed_study_matches_the_model_card():
+    """results/aoustin7_arm_swing*.csv: format, the known point, and the card's optima."""
+    from pathlib import Path
+
+    from gaitsim.app import arm_swing
+
+    root = Path(__file__).parent.parent
+    card = (root / "mjcf/aoustin7/README.md").read_text()
+    for name in ("aoustin7_arm_swing.csv", "aoustin7_arm_swing_physical.csv"):
+        path = root / "results" / name
+        header = path.read_text().splitlines()[0].split(",")
+        assert tuple(header[: len(arm_swing.STUDY_COLUMNS)]) == arm_swing.STUDY_COLUMNS
+        rows = arm_swing.load_study(path)
+        assert len(rows) == 3 * 5 * 31
+        for r in rows:
+            if r["status"] == "ok":
+                assert r["residual_eqs_4_7"] < 1e-9 and 1 <= r["starts_at_best"] <= r["starts"]
+    rows = arm_swing.load_study(root / "results/aoustin7_arm_swing.csv")
+    known = [
+        r
+        for r in rows
+        if (r["params_set"], r["L"], r["T"], r["arm_amplitude_deg"]) == ("printed", 0.45, 0.5, 0)
+    ]
+    assert known[0]["W"] == pytest.approx(56.65, rel=1e-3)
+    for s in ("winter", "printed", "decimal"):
+        curve = [r for r in rows if r["params_set"] == s and r["L"] == 0.45 and r["T"] == 0.5]
+        a_opt, _, where = arm_swing.optimal_amplitude(curve)
+        assert where == "interior"
+        assert f"{a_opt:.1f}°" in card, (s, a_opt)
