@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from gaitsim.app import sweep
+from gaitsim import sweep
 from gaitsim.app import cli
 from gaitsim.gaits import cyclic
 from gaitsim.pendulum import resonant_springs
