@@ -178,6 +178,9 @@ def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
     }
     # kaddar9 cyclic gait: one optimum at V = 1 m/s, and a speed sweep warm-started along speed
     out["cyclic"] = _cyclic_bench(quick)
+    from gaitsim.app import bench_ballistic
+
+    out["ballistic"] = bench_ballistic.run(quick=quick, repeats=repeats)
     # rendering and Rerun logging of the replay above
     from replay import rerun_log, video
 
@@ -272,4 +275,8 @@ def format_table(report: dict[str, Any]) -> str:
             f" {c['sweep_cold_s_per_point']:>12.1f} {'':>10}",
             f"{'Kaddar et al. CPU time (s)':<48} {'not given':>12} {'':>10}",
         ]
+    if report.get("ballistic"):
+        from gaitsim.app import bench_ballistic
+
+        lines += bench_ballistic.format_lines(report["ballistic"])
     return "\n".join(lines)
