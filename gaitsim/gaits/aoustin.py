@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from gaitsim import impulsive, models
+from gaitsim import impulsive, limits, models
 from gaitsim.gaits import ballistic
 from gaitsim.trajectory import Cyclic, Event, GaitTrajectory, Phase, Provenance
 
@@ -140,7 +140,16 @@ def generate_ballistic(
         approach: require the landing tip to approach the floor before the impact.
         starts: local solves of the double-support minimisation.
         warm_start: neighbouring ballistic solution (continuation).
+
+    Raises:
+        gaitsim.limits.LimitError: a number outside its documented limit (`gaitsim.limits`:
+            the same rules as the CLI), before any integration starts.
     """
+    limits.check("L", L)
+    limits.check("T", T)
+    limits.check("arm_amplitude_deg", float(np.degrees(arm_amplitude)), field="arm_amplitude (deg)")
+    limits.check("mu", mu, optional=True)
+    limits.check("starts", starts)
     t0 = time.perf_counter()
     biped = models.load_model("aoustin7", params_set=params_set)
     step = ballistic.solve_ballistic(

@@ -45,7 +45,7 @@ import numpy as np
 import scipy.interpolate
 import scipy.optimize
 
-from gaitsim import dynamics, models
+from gaitsim import dynamics, limits, models
 from gaitsim.errors import GaitsimError, ModelError
 from gaitsim.gaits.roussel_model import DYNAMICS, PinnedRoussel
 from gaitsim.trajectory import GaitTrajectory, Phase, Provenance
@@ -109,6 +109,10 @@ class Problem:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ModelError(f"Problem.{name} must be a finite value > 0, got {value!r}")
+        # the documented limits of the CLI (gaitsim.limits): a step shorter than two legs, ...
+        limits.check("S", self.step, field="Problem.step")
+        limits.check("roussel_T", self.period, field="Problem.period")
+        limits.check("knee_bend", self.knee_bend, field="Problem.knee_bend")
         if not (np.isfinite(self.knee_min) and 0 <= self.knee_min < self.knee_bend):
             raise ModelError(
                 f"Problem.knee_min must be in [0, knee_bend = {self.knee_bend}),"
