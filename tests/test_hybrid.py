@@ -136,3 +136,18 @@ def test_events_outside_the_gait_or_off_its_samples_are_refused():
         from_columns(cols, model="kaddar9", units="rad", events=["impact:0.0123"])
     with pytest.raises(TrajectoryError, match="needs a cyclic gait"):
         from_columns(cols, model="kaddar9", units="rad", events=["impulsive_reset:0.6"])
+
+
+def test_the_readme_example_csv_imports_with_its_event(tmp_path, capsys):
+    """The shipped example and the README's command (its validation is the round-trip test)."""
+    from conftest import REPO
+
+    csv = REPO / "examples" / "aoustin7_ballistic.csv"
+    base = ["import", str(csv), "--model", "aoustin7", "--advance-x", "0.45"]
+    assert cli.main([*base, "-o", str(tmp_path / "x.npz")], out=io.StringIO()) == 2
+    assert "right_knee jumps by" in capsys.readouterr().err
+    out = tmp_path / "g.npz"
+    argv = [*base, "--event", "impulsive_reset:0.5", "-o", str(out)]
+    assert cli.main(argv, out=io.StringIO()) == 0
+    traj = GaitTrajectory.load(out)
+    assert traj.n_samples == 501 and [e.kind for e in traj.events] == ["impulsive_reset"]
