@@ -52,7 +52,8 @@ def test_every_package_the_tests_import_is_in_the_test_extra():
     declared = {_name(r) for r in PROJECT["dependencies"]}
     declared |= {_name(r) for r in PROJECT["optional-dependencies"]["test"]}
     providers = metadata.packages_distributions()
-    local = {"gaitsim", "replay", "conftest", "gait_examples"}
+    # the packages themselves and the tests' own helper modules (tests/*.py)
+    local = {"gaitsim", "replay"} | {f.stem for f in (REPO / "tests").glob("*.py")}
     missing = [
         module
         for module in sorted(_imported_top_level("tests") - local)

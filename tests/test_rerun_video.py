@@ -418,6 +418,7 @@ def test_validate_writes_the_recording_and_the_video(ballistic_gait, tmp_path):
     code = cli.main(["validate", str(gait), "--steps", "1", "--out", str(tmp_path / "a")], out=out)
     assert code == 0, out.getvalue()
     assert sorted(p.name for p in (tmp_path / "a").iterdir()) == [
+        "manifest.json",
         "report.json",
         "run.mp4",
         "run.rrd",
@@ -432,7 +433,7 @@ def test_validate_writes_the_recording_and_the_video(ballistic_gait, tmp_path):
     assert cli.main([*args, "--video", str(mp4), "--slowmo", "0.5"], out=out) == 0
     assert [p.name for p in rrd.parent.iterdir()] == ["rec.rrd"]  # no temporary left
     assert [p.name for p in mp4.parent.iterdir()] == ["clip.mp4"]
-    assert [p.name for p in (tmp_path / "b").iterdir()] == ["report.json"]
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == ["manifest.json", "report.json"]
     assert RrdReader(rrd).blueprints() and "slowmo 0.5" in out.getvalue()
     sim_time = json.loads((tmp_path / "b" / "report.json").read_text())["sim_time"]
     assert len(mediapy.read_video(mp4)) == math.floor(sim_time * 30 * 0.5) + 1
@@ -442,10 +443,11 @@ def test_validate_opt_outs_and_bad_slowmo(ballistic_gait, tmp_path, capsys):
     gait = ballistic_gait.trajectory.save(tmp_path / "gait.npz")
     args = ["validate", str(gait), "--steps", "1", "--out", str(tmp_path / "c")]
     assert cli.main([*args, "--no-rrd", "--no-video"], out=io.StringIO()) == 0
-    assert [p.name for p in (tmp_path / "c").iterdir()] == ["report.json"]
+    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == ["manifest.json", "report.json"]
     assert cli.main([*args, "--slowmo", "0"], out=io.StringIO()) == 2
     assert capsys.readouterr().err.strip() == (
-        "gaitsim: error: --slowmo must be a finite value > 0 (2 = half speed), got 0.0"
+        "gaitsim validate: error: argument --slowmo: must be a finite value in [0.01, 100]"
+        " (from 100x faster to 100x slower), got 0.0 (see gaitsim validate --help)"
     )
 
 
@@ -454,7 +456,8 @@ def test_demo_writes_and_names_the_recording_and_the_video(tmp_path, monkeypatch
     out = io.StringIO()
     assert cli.main(["demo"], out=out) == 0, out.getvalue()
     demo = Path("runs/demo")
-    assert {"gait.npz", "report.json", "run.rrd", "run.mp4"} == {p.name for p in demo.iterdir()}
+    names = {p.name for p in demo.iterdir()}
+    assert {"gait.npz", "manifest.json", "report.json", "run.rrd", "run.mp4"} == names
     assert "rerun runs/demo/run.rrd" in out.getvalue()
     sim_time = json.loads((demo / "report.json").read_text())["sim_time"]
     assert len(mediapy.read_video(demo / "run.mp4")) == math.floor(sim_time * 30) + 1

@@ -7,7 +7,7 @@ import pytest
 import scipy.integrate
 
 from gaitsim import dynamics, models
-from gaitsim.errors import ModelError
+from gaitsim.errors import GaitsimError, ModelError
 from gaitsim.gaits import roussel
 from gaitsim.gaits.roussel_model import E_JOINT, E_MOTOR, PinnedRoussel
 from gaitsim.trajectory import GaitTrajectory
@@ -165,8 +165,11 @@ def test_bad_input_names_the_field(kwargs, match):
 def test_bad_problem_names_the_field():
     with pytest.raises(ModelError, match=r"Problem.step must be a finite value > 0, got -1"):
         roussel.Problem(step=-1)
-    with pytest.raises(ModelError, match=r"step must be in \(0, "):
-        roussel.generate("fourier", problem=roussel.Problem(step=3.0))
+    # beyond two legs: refused by the documented limit (gaitsim.limits) before any solve
+    with pytest.raises(
+        GaitsimError, match=r"Problem.step must be a finite value in \(0, 1.7186\] m"
+    ):
+        roussel.Problem(step=3.0)
 
 
 def test_cli_generate_and_table(tmp_path, capsys):
