@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gaitsim import dynamics
-from gaitsim.gaits import cyclic, cyclic_eval
+from gaitsim.gaits import cyclic, cyclic_eval, cyclic_grad
 from gaitsim.gaits import kaddar_step as ks
 
 
@@ -275,8 +275,75 @@ def test_batch_replay_of_the_optimum_is_bit_identical(active_gait):
         assert np.array_equal(getattr(copy, name), getattr(single, name)), name
 
 
-@pytest.mark.parametrize("arms", ["bound", "active"])
-def test_finite_difference_gradient_is_checked_against_central_differences(arms):
-    # the optimiser's forward differences (step 1e-6) agree with central ones (step 1e-5)
-    problem = cyclic.problem_for(arms, speed=1.0)
-    assert cyclic.check_gradient(problem, cyclic.initial_guess(problem)) < 1e-4
+@pytest.mark.parametrize("arms", ["active", "bound", "passive"])
+def test_differentiated_twin_gives_the_evaluation_numbers(arms):
+    """`cyclic_grad` (planar numpy dynamics) and `evaluate` (MuJoCo) agree on the cost and on
+    every constraint, at the default start and at a perturbed point."""
+    problem = cyclic.problem_for(arms, speed=1.0, k=2.0 if arms == "passive" else 0.0)
+    x0 = cyclic.initial_guess(problem)
+    rng = np.random.default_rng(7)
+    for x in (x0, x0 + 0.02 * rng.standard_normal(x0.shape)):
+        ev = cyclic_eval.evaluate(problem, x)
+        cost, ineq, eq = cyclic_grad.values(problem, x)
+        assert abs(cost - ev.cost) <= 1e-11 * abs(ev.cost)
+        np.testing.assert_allclose(ineq, ev.ineq, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(eq, ev.eq, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("arms", ["active", "bound", "passive"])
+def test_exact_gradients_match_central_differences(arms):
+    """The exact Jacobians of the cost, the inequalities and the equalities (passive arms)
+    agree with central differences of the MuJoCo evaluation to the differences' own error."""
+    problem = cyclic.problem_for(arms, speed=1.0, k=2.0 if arms == "passive" else 0.0)
+    rel = cyclic.check_gradient(problem, cyclic.initial_guess(problem))
+    assert rel["cost"] < 1e-7 and rel["ineq"] < 1e-7
+    if arms == "passive":
+        assert 0 < rel["eq"] < 1e-7 or rel["eq"] == 0.0
+
+
+def test_exact_gradients_at_the_optimum(active_gait):
+    # at the optimum many constraints are active (clipped splits, margins): still exact
+    rel = cyclic.check_gradient(active_gait.problem, active_gait.x)
+    assert rel["cost"] < 1e-6 and rel["ineq"] < 1e-6, rel
+    assert active_gait.solver["gradients"].startswith("exact")
+    assert active_gait.solver["jacobians"] < active_gait.solver["evaluations"]
+
+
+def test_multistart_is_deterministic_for_a_seed():
+    from gaitsim.gaits import cyclic_multistart as ms
+
+    problem = cyclic.problem_for("active", speed=1.0)
+    a, b = ms.start_points(problem, 8, seed=3), ms.start_points(problem, 8, seed=3)
+    assert len(a) == 8 and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    c = ms.start_points(problem, 8, seed=4)
+    assert np.array_equal(a[0], c[0]) and not np.array_equal(a[1], c[1])
+    # the starts cover step length, arm phase and double-support fraction
+    vals = [problem.layout.unpack(x) for x in a]
+    assert len({round(v["d"], 6) for v in vals}) == 8
+    assert len({round(v["Tds/T"], 6) for v in vals}) >= 7
+    assert {np.sign(v["a6@Tds"]) for v in vals} == {-1.0, 1.0}
+    # the same seed gives the same best and the same report (starts evaluated, not optimised:
+    # SLSQP itself is deterministic)
+    r1 = ms.optimize_multistart(problem, starts=4, seed=3, maxiter=0)
+    r2 = ms.optimize_multistart(problem, starts=4, seed=3, maxiter=0)
+    assert np.array_equal(r1.x, r2.x) and r1.cost == r2.cost
+    strip = [
+        {k: v for k, v in r.items() if k != "wall_time_s"} for r in r1.solver["multistart"]["runs"]
+    ]
+    assert strip == [
+        {k: v for k, v in r.items() if k != "wall_time_s"} for r in r2.solver["multistart"]["runs"]
+    ]
+    assert r1.solver["multistart"]["best"] in {f"start-{j}" for j in range(4)}
+    assert len(r1.solver["multistart"]["runs"]) == 4
+
+
+@pytest.mark.slow
+def test_multistart_reaches_the_best_known_optimum_at_1ms():
+    """8 starts at V = 1 m/s, active arms, reach the best committed C_Gamma (601) within 0.5 %
+    (slow: eight optimisations, minutes on the 2-core machine)."""
+    from gaitsim.gaits import cyclic_multistart as ms
+
+    gait = ms.optimize_multistart(cyclic.problem_for("active", speed=1.0), starts=8, seed=0)
+    assert gait.feasible and gait.cost <= 601.0 * 1.005
+    report = gait.solver["multistart"]
+    assert report["feasible"] >= 1 and report["cost_best"] == pytest.approx(gait.cost)

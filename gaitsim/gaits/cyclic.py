@@ -23,6 +23,7 @@ import scipy.optimize
 
 from gaitsim import checks, models
 from gaitsim.errors import GaitsimError
+from gaitsim.gaits import cyclic_grad
 from gaitsim.gaits import kaddar_step as ks
 from gaitsim.gaits.cyclic_eval import Evaluation, Layout, StepProblem, evaluate, site_heights
 from gaitsim.trajectory import Cyclic, Event, GaitTrajectory, Phase, Provenance
@@ -153,41 +154,36 @@ def _bounds(layout: Layout) -> list[tuple[float, float]]:
 
 
 class _Cache:
-    """One evaluation per point and its forward-difference Jacobian, shared by SLSQP's calls."""
+    """Values and exact Jacobians per point, shared by SLSQP's calls (scaled z = x / scale).
 
-    def __init__(self, problem: StepProblem, scale: np.ndarray, step: float = 1e-6):
-        self.problem, self.scale, self.step = problem, scale, step
+    Values come from `evaluate` (MuJoCo), Jacobians from `cyclic_grad` (forward mode).
+    """
+
+    def __init__(self, problem: StepProblem, scale: np.ndarray):
+        self.problem, self.scale = problem, scale
         self.x: np.ndarray | None = None
         self.ev: Evaluation | None = None
         self.gx: np.ndarray | None = None
         self.grad: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.evaluations = 0
-
-    def _eval(self, z: np.ndarray) -> Evaluation:
-        self.evaluations += 1
-        return evaluate(self.problem, z * self.scale)
+        self.jacobians = 0
 
     def at(self, z: np.ndarray) -> Evaluation:
         if self.x is None or not np.array_equal(z, self.x):
-            self.x, self.ev = np.array(z), self._eval(z)
+            self.evaluations += 1
+            self.x, self.ev = np.array(z), evaluate(self.problem, z * self.scale)
         return self.ev
 
     def jac(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self.gx is None or not np.array_equal(z, self.gx):
-            base = self.at(z)
-            n = len(z)
-            gc = np.zeros(n)
-            gi = np.zeros((len(base.ineq), n))
-            ge = np.zeros((len(base.eq), n))
-            for j in range(n):
-                zp = np.array(z)
-                zp[j] += self.step
-                ev = self._eval(zp)
-                gc[j] = (ev.cost - base.cost) / self.step
-                gi[:, j] = (ev.ineq - base.ineq) / self.step
-                ge[:, j] = (ev.eq - base.eq) / self.step
-            self.gx, self.grad = np.array(z), (gc, gi, ge)
+            self.jacobians += 1
+            _, (gc, gi, ge) = cyclic_grad.value_and_jacobian(self.problem, z * self.scale)
+            self.gx, self.grad = np.array(z), (gc * self.scale, gi * self.scale, ge * self.scale)
         return self.grad
+
+    def violation(self, z: np.ndarray) -> float:
+        ev = self.at(z)
+        return max(-float(np.min(ev.ineq, initial=0.0)), float(np.max(np.abs(ev.eq), initial=0.0)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -234,10 +230,14 @@ def optimize(
     maxiter: int = 200,
     ftol: float = 1e-7,
     tol: float = 1e-6,
+    stop_when_feasible: bool = False,
 ) -> CyclicGait:
     """Minimises C_Gamma for the problem from ``x0`` (default `initial_guess`) with SLSQP.
 
     ``maxiter`` 0 evaluates the start point without optimising (quick looks, smoke tests).
+    Gradients are exact (`cyclic_grad`). With the dense swing clearance, a first stage with the
+    clearance at the nodes only runs until its first feasible iterate (``stop_when_feasible``)
+    and starts the second.
     """
     layout = problem.layout
     x0 = initial_guess(problem) if x0 is None else np.asarray(x0, float)
@@ -272,8 +272,15 @@ def optimize(
         )
     wall = time.perf_counter()
 
+    stopped = []
+
+    def feasible_stop(xk: np.ndarray) -> None:
+        if stop_when_feasible and cache.violation(xk) <= tol:
+            stopped.append(np.array(xk))
+            raise StopIteration
+
     def slsqp(start: np.ndarray):
-        return scipy.optimize.minimize(
+        res = scipy.optimize.minimize(
             lambda z: cache.at(z).cost * _COST_SCALE,
             start,
             jac=lambda z: cache.jac(z)[0] * _COST_SCALE,
@@ -281,17 +288,19 @@ def optimize(
             constraints=cons,
             method="SLSQP",
             options={"maxiter": maxiter, "ftol": ftol},
+            callback=feasible_stop,
         )
+        if stopped:  # the stage-1 stop: a feasible iterate is all the next stage needs
+            res.x, res.status, res.message = stopped[-1], 0, "stopped at the first feasible iterate"
+        return res
 
-    def violation(z: np.ndarray) -> float:
-        ev = cache.at(z)
-        return max(-float(np.min(ev.ineq, initial=0.0)), float(np.max(np.abs(ev.eq), initial=0.0)))
+    violation = cache.violation
 
     stages = []
     if problem.dense_clearance:
         # stage 1: swing clearance at the nodes only (a much easier start), then the dense grid
         coarse = optimize(dataclasses.replace(problem, dense_clearance=False), x0,
-                          maxiter=maxiter, ftol=ftol, tol=tol)  # fmt: skip
+                          maxiter=maxiter, ftol=ftol, tol=tol, stop_when_feasible=True)  # fmt: skip
         stages.append(dict(coarse.solver))
         z0 = np.clip(coarse.x / scale, [b[0] for b in bounds], [b[1] for b in bounds])
     res = slsqp(z0)
@@ -305,9 +314,13 @@ def optimize(
             ev = cache.at(z)
             return np.r_[np.minimum(ev.ineq, 0.0), ev.eq]
 
+        def residual_jac(z: np.ndarray) -> np.ndarray:
+            _, gi, ge = cache.jac(z)
+            return np.r_[gi * (cache.at(z).ineq < 0.0)[:, None], ge]
+
         start = z0 if violation(z0) < violation(res.x) else res.x
-        fea = scipy.optimize.least_squares(residual, np.clip(start, lo, hi), bounds=(lo, hi),
-                                           max_nfev=60 * len(z0))  # fmt: skip
+        fea = scipy.optimize.least_squares(residual, np.clip(start, lo, hi), jac=residual_jac,
+                                           bounds=(lo, hi), max_nfev=60 * len(z0))  # fmt: skip
         res2 = slsqp(fea.x)
         if violation(res2.x) <= tol or violation(res2.x) < violation(res.x):
             res = res2
@@ -315,12 +328,13 @@ def optimize(
     ev = cache.at(res.x)
     solver = {
         "method": "SLSQP",
-        "gradients": "forward finite differences (step 1e-6 in scaled variables)",
+        "gradients": "exact (forward-mode automatic differentiation, gaitsim.gaits.cyclic_grad)",
         "status": int(res.status),
         "message": str(res.message),
         "success": bool(res.success),
         "iterations": int(res.nit),
         "evaluations": int(cache.evaluations),
+        "jacobians": int(cache.jacobians),
         "wall_time_s": wall,
         "feasibility_restoration": restored,
         "stages": stages,
@@ -347,22 +361,31 @@ def _gait(
     return CyclicGait(problem, x, ev, ev.cost, worst >= -tol and eq <= 1e-5, solver)
 
 
-def check_gradient(problem: StepProblem, x: np.ndarray, *, step: float = 1e-6) -> float:
-    """Max relative difference of the forward-difference cost gradient against central ones."""
+def check_gradient(problem: StepProblem, x: np.ndarray, *, step: float = 1e-6) -> dict[str, float]:
+    """Exact Jacobians (`cyclic_grad`) against central differences of `evaluate` at ``x``.
+
+    Steps of ``step`` in the scaled variables (5x larger on the rates). Returns, for the cost,
+    the inequalities and the equalities, the largest difference relative to the largest entry
+    of that central-difference Jacobian (0 where it is empty).
+    """
     scale = _scales(problem.layout)
-    cache = _Cache(problem, scale, step)
-    z = np.asarray(x, float) / scale
-    forward = cache.jac(z)[0]
-    central = np.zeros_like(forward)
-    h = 1e-5
-    for j in range(len(z)):
-        zp, zm = np.array(z), np.array(z)
-        zp[j] += h
-        zm[j] -= h
-        central[j] = (evaluate(problem, zp * scale).cost - evaluate(problem, zm * scale).cost) / (
-            2 * h
-        )
-    return float(np.max(np.abs(forward - central)) / max(np.max(np.abs(central)), 1e-12))
+    x = np.asarray(x, float)
+    _, exact = cyclic_grad.value_and_jacobian(problem, x)
+    cols = [[], [], []]
+    for j in range(len(x)):
+        h = step * scale[j]
+        xp_, xm = np.array(x), np.array(x)
+        xp_[j] += h
+        xm[j] -= h
+        ep, em = evaluate(problem, xp_), evaluate(problem, xm)
+        for i, (a, b) in enumerate(((ep.cost, em.cost), (ep.ineq, em.ineq), (ep.eq, em.eq))):
+            cols[i].append((np.asarray(a) - np.asarray(b)) / (2 * h))
+    out = {}
+    for name, ex, col in zip(("cost", "ineq", "eq"), exact, cols, strict=True):
+        central = np.stack(col, -1)
+        big = float(np.max(np.abs(central), initial=0.0))
+        out[name] = float(np.max(np.abs(ex - central), initial=0.0)) / big if big > 0 else 0.0
+    return out
 
 
 # --- output ------------------------------------------------------------------------------------

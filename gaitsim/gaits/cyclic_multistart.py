@@ -1,0 +1,125 @@
+"""Systematic multi-start of the kaddar9 cyclic-step optimiser (`cyclic.optimize`).
+
+SLSQP finds local optima: at V = 1 m/s with active arms, the default start and its mirror arm
+phase end at C_Gamma 601 and 610. `optimize_multistart` runs ``starts`` starts that cover the
+step length, the arm phase and the double-support fraction (a Latin hypercube drawn from
+``seed``: the same seed gives the same starts and the same result), plus any warm starts (the
+optima of neighbouring sweep points), and keeps the best (feasible first, then the lower
+C_Gamma, else the larger worst margin). The spread of the local optima is reported with it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import scipy.stats
+
+from gaitsim.errors import GaitsimError
+from gaitsim.gaits import cyclic
+from gaitsim.gaits.cyclic_eval import StepProblem
+
+__all__ = ["better", "optimize_multistart", "start_points"]
+
+#: Ranges of the systematic starts: step-length factor on `cyclic._default_d` and the
+#: double-support fraction Tds/T (the default start uses 1.0 and 0.2).
+FACTOR = (0.75, 1.3)
+TDS = (0.08, 0.4)
+
+
+def start_points(problem: StepProblem, starts: int = 8, *, seed: int = 0) -> list[np.ndarray]:
+    """``starts`` start vectors: `cyclic.initial_guess`, then a Latin hypercube from ``seed``.
+
+    Start 0 is the default start; start j >= 1 takes its step-length factor and Tds/T from the
+    hypercube and alternates the arm phase (sign of the arm swing of the default start; bound
+    arms have none). Deterministic for a seed.
+    """
+    if starts < 1:
+        raise GaitsimError(f"starts must be >= 1, got {starts}")
+    out = [cyclic.initial_guess(problem)]
+    if starts == 1:
+        return out
+    cube = scipy.stats.qmc.LatinHypercube(d=2, seed=np.random.default_rng(seed)).random(starts - 1)
+    tds_at = problem.layout.names.index("Tds/T")
+    for j, (u, w) in enumerate(cube, start=1):
+        factor = FACTOR[0] + u * (FACTOR[1] - FACTOR[0])
+        sign = cyclic.ARM_SIGN[problem.arms] * (-1.0 if j % 2 else 1.0)
+        x = cyclic.initial_guess(
+            problem, d=factor * cyclic._default_d(problem.speed), arm_sign=sign
+        )
+        x[tds_at] = TDS[0] + w * (TDS[1] - TDS[0])
+        out.append(x)
+    return out
+
+
+def better(a: cyclic.CyclicGait | None, b: cyclic.CyclicGait) -> cyclic.CyclicGait:
+    """The better of two optima: feasible first, then the lower C_Gamma, else the larger margin."""
+    if a is None:
+        return b
+    if a.feasible != b.feasible:
+        return a if a.feasible else b
+    if a.feasible:
+        return a if a.cost <= b.cost else b
+    return a if a.solver["worst_margin"] >= b.solver["worst_margin"] else b
+
+
+def optimize_multistart(
+    problem: StepProblem,
+    *,
+    starts: int = 8,
+    seed: int = 0,
+    warm: Sequence[np.ndarray] = (),
+    maxiter: int = 200,
+) -> cyclic.CyclicGait:
+    """The best optimum over `start_points` and the ``warm`` starts (neighbours' optima).
+
+    The returned gait's ``solver["multistart"]`` reports every start: its label (``start-j`` or
+    ``warm-i``), cost, feasibility and iterations, and the spread of the feasible local optima
+    (best, median, worst C_Gamma, how many reached the best within 0.5 %). Its
+    ``solver["wall_time_s"]`` is the whole multi-start's.
+    """
+    runs: list[tuple[str, cyclic.CyclicGait]] = []
+    for i, x in enumerate(warm):
+        x = np.asarray(x, float)
+        if x.shape == (len(problem.layout.names),):
+            runs.append((f"warm-{i}", cyclic.optimize(problem, x, maxiter=maxiter)))
+    for j, x in enumerate(start_points(problem, starts, seed=seed)):
+        runs.append((f"start-{j}", cyclic.optimize(problem, x, maxiter=maxiter)))
+    best, label = None, ""
+    for name, gait in runs:
+        if better(best, gait) is gait:
+            best, label = gait, name
+    costs = np.array([g.cost for _, g in runs if g.feasible])
+    report: dict[str, Any] = {
+        "starts": int(starts),
+        "seed": int(seed),
+        "warm_starts": sum(1 for n, _ in runs if n.startswith("warm")),
+        "best": label,
+        "runs": [
+            {
+                "start": n,
+                "C_Gamma": float(g.cost),
+                "feasible": bool(g.feasible),
+                "iterations": int(g.solver["iterations"]),
+                "wall_time_s": float(g.solver["wall_time_s"]),
+            }
+            for n, g in runs
+        ],  # fmt: skip
+        "feasible": int(costs.size),
+    }
+    if costs.size:
+        report.update(
+            {
+                "cost_best": float(costs.min()),
+                "cost_median": float(np.median(costs)),
+                "cost_worst": float(costs.max()),
+                "reached_best": int(np.sum(costs <= costs.min() * 1.005)),
+            }
+        )
+    solver = dict(best.solver)
+    solver["multistart"] = report
+    solver["wall_time_s"] = float(sum(g.solver["wall_time_s"] for _, g in runs))
+    return cyclic.CyclicGait(
+        best.problem, best.x, best.evaluation, best.cost, best.feasible, solver
+    )
