@@ -11,10 +11,10 @@ import io
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
-from gaitsim import sweep
-from gaitsim.app import cli
+from gaitsim.app import cli, sweep
 from gaitsim.gaits import cyclic
 from gaitsim.pendulum import resonant_springs
 from gaitsim.trajectory import GaitTrajectory
@@ -196,8 +196,10 @@ def test_generate_cyclic_end_to_end_with_the_real_optimiser(tmp_path):
     assert GaitTrajectory.load(tmp_path / "g.npz").provenance.costs["C_Gamma"] > 0
 
 
-def test_multi_start_tries_distinct_starts_and_keeps_the_best(monkeypatch):
-    """`solve_cyclic(starts=N)`: the warm start and cold starts 0..N-1, duplicates skipped."""
+def test_multi_start_tries_every_start_and_keeps_the_best(monkeypatch):
+    """`solve_cyclic(starts=N)`: the warm start and the N systematic starts, the best kept."""
+    from gaitsim.gaits import cyclic_multistart
+
     tried = []
     real = cyclic.optimize
 
@@ -209,19 +211,21 @@ def test_multi_start_tries_distinct_starts_and_keeps_the_best(monkeypatch):
     gait, label = sweep.solve_cyclic("active", 1.0, maxiter=0, starts=3)
     assert len(tried) == 3 and label in ("cold", "start-1", "start-2")
     problem = cyclic.problem_for("active", speed=1.0)
-    others = [cyclic.optimize(problem, cyclic.start_point(problem, j), maxiter=0) for j in range(3)]
+    starts = cyclic_multistart.start_points(problem, 3, seed=0)
+    assert all(np.array_equal(t[1], s) for t, s in zip(tried, starts, strict=True))
+    others = [real(problem, x, maxiter=0) for x in starts]
     best = others[0]
     for g in others[1:]:
         best = sweep._cyclic_better(best, g)
     assert gait.cost == best.cost
+    assert gait.solver["multistart"]["starts"] == 3
     tried.clear()
-    # bound arms have no arm phase: start 1 (the other arm phase) is start 0, and is skipped
-    sweep.solve_cyclic("bound", 1.0, maxiter=0, starts=2)
-    assert len(tried) == 1
+    # a warm start joins the multi-start
+    warm = real(problem, cyclic.start_point(problem, 1), maxiter=0)
+    sweep.solve_cyclic("active", 1.0, maxiter=0, x0=warm.x, starts=2)
+    assert len(tried) == 3 and np.array_equal(tried[0][1], warm.x)
     tried.clear()
     # one start: a cold start only when the warm one ends infeasible
-    warm = cyclic.optimize(problem, cyclic.start_point(problem, 1), maxiter=0)
-    tried.clear()
     gait, label = sweep.solve_cyclic("active", 1.0, maxiter=0, x0=warm.x)
     assert len(tried) == (1 if warm.feasible else 2)
     assert label in (("warm",) if warm.feasible else ("warm", "cold-retry"))

@@ -135,15 +135,16 @@ def solve_cyclic(
     maxiter: int = 200,
     x0: Sequence[float] | None = None,
     starts: int = 1,
+    seed: int = 0,
 ):
     """Optimises one cyclic kaddar9 step from ``x0`` (a warm start) and cold starts.
 
-    The cold starts are 0 .. ``starts`` - 1 of `cyclic.start_point` (0 is `initial_guess`; the
-    others change the step length and the arm phase; a start equal to an earlier one, as the arm
-    phases of bound arms, is skipped). With one start and a warm start, the cold start runs only
-    when the warm one ends infeasible. The best result is kept (feasible first, then the lower
-    C_Gamma, else the larger worst margin). ``maxiter`` 0 evaluates the start points without
-    optimising.
+    ``starts`` > 1 runs the systematic multi-start `cyclic_multistart.optimize_multistart`
+    (``starts`` starts over step length, arm phase and Tds/T from ``seed``, plus the warm
+    start) and keeps the best (feasible first, then the lower C_Gamma, else the larger worst
+    margin); its report, with the spread of the local optima, is ``gait.solver["multistart"]``.
+    With one start and a warm start, the cold start runs only when the warm one ends
+    infeasible. ``maxiter`` 0 evaluates the start points without optimising.
 
     Returns:
         (gait, start): the `CyclicGait` and where it came from: ``"warm"``, ``"cold"`` (start
@@ -151,26 +152,25 @@ def solve_cyclic(
     """
     import numpy as np
 
-    from gaitsim.gaits import cyclic
+    from gaitsim.gaits import cyclic, cyclic_multistart
 
     problem = cyclic.problem_for(arms, speed=speed, k=k, mu=mu, arm_limit_deg=arm_limit_deg)
-    best, label = None, ""
-    if x0 is not None and len(x0) == len(problem.layout.names):
-        best, label = cyclic.optimize(problem, np.asarray(x0, float), maxiter=maxiter), "warm"
-        if best.feasible and starts == 1:
-            return best, label
-    retry = best is not None and not best.feasible
-    tried: list[np.ndarray] = []
-    for j in range(max(starts, 1)):
-        start = cyclic.start_point(problem, j)
-        if any(np.array_equal(start, t) for t in tried):
-            continue
-        tried.append(start)
-        other = cyclic.optimize(problem, start, maxiter=maxiter)
-        if best is None or _cyclic_better(best, other) is other:
-            best = other
-            label = f"start-{j}" if j else ("cold-retry" if retry else "cold")
-    return best, label
+    warm = [] if x0 is None or len(x0) != len(problem.layout.names) else [np.asarray(x0, float)]
+    if starts <= 1:
+        best, label = None, ""
+        if warm:
+            best, label = cyclic.optimize(problem, warm[0], maxiter=maxiter), "warm"
+            if best.feasible:
+                return best, label
+        cold = cyclic.optimize(problem, maxiter=maxiter)
+        if best is None or _cyclic_better(best, cold) is cold:
+            best, label = cold, "cold-retry" if warm else "cold"
+        return best, label
+    gait = cyclic_multistart.optimize_multistart(
+        problem, starts=starts, seed=seed, warm=warm, maxiter=maxiter
+    )
+    label = gait.solver["multistart"]["best"]
+    return gait, {"start-0": "cold", "warm-0": "warm"}.get(label, label)
 
 
 def _cyclic_point(
@@ -179,7 +179,8 @@ def _cyclic_point(
     """One optimal cyclic kaddar9 step (Kaddar et al. 2015), warm-started from the chain's last.
 
     Params: ``arms``, ``k``, ``speed`` and optionally ``mu``, ``arm_limit_deg``, ``maxiter``
-    (0: no optimisation), ``starts`` (default 1: the multi-start of `solve_cyclic`),
+    (0: no optimisation), ``starts`` (default 1; more: the multi-start of `solve_cyclic`) and
+    its ``seed`` (default 0),
     ``replay_steps`` (default 10; 0 skips the physics replay). See `solve_cyclic` for the warm
     start and its cold retry.
     """
@@ -200,8 +201,10 @@ def _cyclic_point(
         maxiter=int(params.get("maxiter", 200)),
         x0=x0,
         starts=int(params.get("starts", 1)),
+        seed=int(params.get("seed", 0)),
     )
     problem = gait.problem
+    multi = gait.solver.get("multistart")
     traj = gait.trajectory(refine=int(params.get("refine", 10)))
     prov = traj.provenance
     summary = models.summary(problem.biped)
@@ -219,6 +222,16 @@ def _cyclic_point(
         "wall_time_s": float(gait.solver["wall_time_s"]),
         "solver_message": str(gait.solver["message"]),
         "start": start,
+        # the spread of the multi-start's feasible local optima (None with one start)
+        **{
+            f"starts_{name}": (multi or {}).get(key)
+            for name, key in (
+                ("feasible", "feasible"),
+                ("reached_best", "reached_best"),
+                ("cost_median", "cost_median"),
+                ("cost_worst", "cost_worst"),
+            )
+        },  # fmt: skip
         "arm_period_s": None if period is None else float(period),
         "stride_over_To": None if period is None else 2.0 * float(prov.parameters["T"]) / period,
         **pipelines.replay_verdict(traj, int(params.get("replay_steps", 10))),
