@@ -347,3 +347,32 @@ def test_multistart_reaches_the_best_known_optimum_at_1ms():
     assert gait.feasible and gait.cost <= 601.0 * 1.005
     report = gait.solver["multistart"]
     assert report["feasible"] >= 1 and report["cost_best"] == pytest.approx(gait.cost)
+
+
+@pytest.mark.slow
+def test_notebook_02_quick_mode_shows_figures_and_leaves_no_files(tmp_path, monkeypatch):
+    """Notebook 02 in quick mode emits inline images (no backend forced) and removes its
+    scratch folder (slow: the notebook's sweeps and replays, about a minute)."""
+    import os
+
+    import nbformat
+    from conftest import REPO
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(REPO / "notebooks" / "02_arm_modes_kaddar.ipynb", as_version=4)
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setenv("GAITSIM_QUICK", "1")
+    monkeypatch.setenv("TMPDIR", str(scratch))
+    monkeypatch.delenv("MPLBACKEND", raising=False)
+    monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
+    before = sorted(p.name for p in (REPO / "results").rglob("*"))
+    NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}
+    ).execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert len(images) >= 5  # cost vs speed, sticks, torques, angles, k-scan
+    assert not any(scratch.iterdir())
+    assert sorted(p.name for p in (REPO / "results").rglob("*")) == before
