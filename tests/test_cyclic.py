@@ -302,9 +302,11 @@ def test_exact_gradients_match_central_differences(arms):
 
 
 def test_exact_gradients_at_the_optimum(active_gait):
-    # at the optimum many constraints are active (clipped splits, margins): still exact
-    rel = cyclic.check_gradient(active_gait.problem, active_gait.x)
-    assert rel["cost"] < 1e-6 and rel["ineq"] < 1e-6, rel
+    # at the optimum many constraints are active and the cost is strongly curved in d: central
+    # differences need a smaller step there (measured: 7e-5, 7e-7, 2e-7 at steps 1e-5, 1e-6,
+    # 1e-7, shrinking as their truncation error does, not a gradient error)
+    rel = cyclic.check_gradient(active_gait.problem, active_gait.x, step=1e-7)
+    assert rel["cost"] < 1e-5 and rel["ineq"] < 1e-5, rel
     assert active_gait.solver["gradients"].startswith("exact")
     assert active_gait.solver["jacobians"] < active_gait.solver["evaluations"]
 
@@ -316,12 +318,17 @@ def test_multistart_is_deterministic_for_a_seed():
     a, b = ms.start_points(problem, 8, seed=3), ms.start_points(problem, 8, seed=3)
     assert len(a) == 8 and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
     c = ms.start_points(problem, 8, seed=4)
-    assert np.array_equal(a[0], c[0]) and not np.array_equal(a[1], c[1])
-    # the starts cover step length, arm phase and double-support fraction
+    assert all(np.array_equal(x, y) for x, y in zip(a[:6], c[:6], strict=True))  # the grid
+    assert not np.array_equal(a[6], c[6])  # the hypercube
+    # the starts cover step length, arm phase and double-support fraction, none twice
     vals = [problem.layout.unpack(x) for x in a]
-    assert len({round(v["d"], 6) for v in vals}) == 8
-    assert len({round(v["Tds/T"], 6) for v in vals}) >= 7
+    assert len({round(v["d"], 6) for v in vals}) >= 5
+    assert len({round(v["Tds/T"], 6) for v in vals}) == 3
     assert {np.sign(v["a6@Tds"]) for v in vals} == {-1.0, 1.0}
+    assert len({x.tobytes() for x in a}) == 8
+    # bound arms: no arm phase, so the grid has 3 distinct starts and the hypercube fills in
+    bound = ms.start_points(cyclic.problem_for("bound", speed=1.0), 8, seed=3)
+    assert len({x.tobytes() for x in bound}) == 8
     # the same seed gives the same best and the same report (starts evaluated, not optimised:
     # SLSQP itself is deterministic)
     r1 = ms.optimize_multistart(problem, starts=4, seed=3, maxiter=0)

@@ -81,10 +81,11 @@ def _stance(geo: ks.Geometry, hip: tuple[float, float]) -> tuple[float, float]:
 #: to `initial_guess`'s default arm phase).
 STARTS = ((1.0, 1.0), (1.0, -1.0), (0.8, 1.0), (1.2, 1.0), (0.8, -1.0), (1.2, -1.0))
 
-#: The default arm phase of `initial_guess` per arm mode. Measured at V = 1 m/s: active arms
-#: started with +1 stop infeasible at the iteration limit (C_Gamma 610, clearance -4.8e-4), with
-#: -1 they reach the optimum (601) in 19 iterations; passive arms are kept at +1.
-ARM_SIGN = {"active": -1.0, "passive": 1.0, "bound": 1.0}
+#: The default arm phase of `initial_guess` per arm mode. Measured at V = 1 m/s, active arms,
+#: with the exact-gradient optimiser: +1 reaches C_Gamma 601.0 (d 0.496 m), -1 a local optimum at
+#: 608.3 (d 0.419 m). (With the earlier finite-difference gradients it was the other way round:
+#: +1 stopped infeasible at 610, -1 reached 601.) Passive arms are kept at +1.
+ARM_SIGN = {"active": 1.0, "passive": 1.0, "bound": 1.0}
 
 
 def start_point(problem: StepProblem, j: int) -> np.ndarray:

@@ -29,20 +29,27 @@ TDS = (0.08, 0.4)
 
 
 def start_points(problem: StepProblem, starts: int = 8, *, seed: int = 0) -> list[np.ndarray]:
-    """``starts`` start vectors: `cyclic.initial_guess`, then a Latin hypercube from ``seed``.
+    """``starts`` distinct start vectors: a fixed grid, then a Latin hypercube from ``seed``.
 
-    Start 0 is the default start; start j >= 1 takes its step-length factor and Tds/T from the
-    hypercube and alternates the arm phase (sign of the arm swing of the default start; bound
-    arms have none). Deterministic for a seed.
+    The grid is `cyclic.start_point` 0..5 (`cyclic.STARTS`: step-length factors 1, 0.8, 1.2 on
+    the default d, each with both arm phases; start 0 is `cyclic.initial_guess`), without the
+    duplicates (bound arms have no arm phase). Further starts take their step-length factor
+    (`FACTOR`) and T_ds/T (`TDS`) from the hypercube and alternate the arm phase. Deterministic
+    for a seed; the seed matters only past the grid.
     """
     if starts < 1:
         raise GaitsimError(f"starts must be >= 1, got {starts}")
-    out = [cyclic.initial_guess(problem)]
-    if starts == 1:
+    out: list[np.ndarray] = []
+    for j in range(len(cyclic.STARTS)):
+        x = cyclic.start_point(problem, j)
+        if len(out) < starts and not any(np.array_equal(x, y) for y in out):
+            out.append(x)
+    need = starts - len(out)
+    if need <= 0:
         return out
-    cube = scipy.stats.qmc.LatinHypercube(d=2, seed=np.random.default_rng(seed)).random(starts - 1)
+    cube = scipy.stats.qmc.LatinHypercube(d=2, seed=np.random.default_rng(seed)).random(need)
     tds_at = problem.layout.names.index("Tds/T")
-    for j, (u, w) in enumerate(cube, start=1):
+    for j, (u, w) in enumerate(cube):
         factor = FACTOR[0] + u * (FACTOR[1] - FACTOR[0])
         sign = cyclic.ARM_SIGN[problem.arms] * (-1.0 if j % 2 else 1.0)
         x = cyclic.initial_guess(
