@@ -3,8 +3,9 @@
 `optimize` minimises the sthenic criterion C_Gamma (11) over the variables of Table 2 (27 with
 active arms, 19 with bound arms; passive arms add the 4 initial arm values of eq. (9), fixed by
 the cyclic conditions (10) as equality constraints) under the constraints (13)-(18), with SLSQP.
-Gradients are forward finite differences of one vectorised evaluation (all constraints at
-once); `check_gradient` compares them against central differences.
+Gradients are exact: forward-mode automatic differentiation of a numpy twin of the evaluation
+(`gaitsim.gaits.cyclic_grad`); `check_gradient` compares them against central differences of
+`evaluate`. The systematic multi-start is `gaitsim.gaits.cyclic_multistart`.
 
 `CyclicGait.trajectory` rebuilds the optimum on a grid ``refine`` times finer and `fine_check`
 re-checks it there with `gaitsim.checks` (a constraint met only at the optimiser's nodes is a
