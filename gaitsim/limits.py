@@ -142,7 +142,7 @@ LIMITS: dict[str, Limit] = {
     "refine": Limit(1, 100, "", integer=True, why="a bounded fine grid"),
     "torque_limit": _pos(10000.0, "N*m"),
     "velocity_limit": _pos(1000.0, "rad/s"),
-    "cyclic_starts": Limit(1, 6, "", integer=True, why="the six starts of cyclic.STARTS"),
+    "cyclic_starts": Limit(1, 64, "", integer=True, why="local optimisations are bounded"),
     "replay_steps": Limit(0, 1000, "steps", integer=True, why="0: no replay"),
     # roussel4 (Roussel et al.)
     "S": _pos(round(2 * ROUSSEL4_LEG, 4), "m", "a step shorter than two legs of roussel4"),

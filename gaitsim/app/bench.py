@@ -178,9 +178,10 @@ def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
     }
     # kaddar9 cyclic gait: one optimum at V = 1 m/s, and a speed sweep warm-started along speed
     out["cyclic"] = _cyclic_bench(quick)
-    from gaitsim.app import bench_ballistic
+    from gaitsim.app import bench_ballistic, bench_cyclic
 
     out["ballistic"] = bench_ballistic.run(quick=quick, repeats=repeats)
+    out["cyclic_optimum"] = bench_cyclic.cyclic_optimum()
     # rendering and Rerun logging of the replay above
     from replay import rerun_log, video
 
@@ -201,7 +202,7 @@ def run(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
 
 
 def _cyclic_bench(quick: bool) -> dict[str, Any]:
-    """Wall times of the kaddar9 optimiser (one process, SLSQP with finite differences)."""
+    """Wall times of the kaddar9 optimiser (one process, SLSQP with exact gradients)."""
     from gaitsim.gaits import cyclic
 
     t0 = time.perf_counter()

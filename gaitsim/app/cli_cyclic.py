@@ -42,7 +42,7 @@ def _check_common(args: argparse.Namespace) -> None:
 
 # --- generate cyclic -----------------------------------------------------------------------------
 def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
-    from gaitsim.gaits import cyclic
+    from gaitsim.gaits import cyclic, cyclic_multistart
 
     _check_common(args)
     if args.arms == "bound" and args.k:
@@ -59,8 +59,12 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
         torque_limit=args.torque_limit,
         velocity_limit=args.velocity_limit,
     )
-    with progress.working(f"optimising the cyclic step (SLSQP, at most {args.maxiter} iterations)"):
-        gait = cyclic.optimize(problem, maxiter=args.maxiter)  # maxiter 0: the start, evaluated
+    what = f"{args.starts} starts of SLSQP, at most {args.maxiter} iterations each"
+    with progress.working(f"optimising the cyclic step ({what})"):
+        # the systematic multi-start of the sweeps: the single command gives the best optimum
+        gait = cyclic_multistart.optimize_multistart(
+            problem, starts=args.starts, seed=0, maxiter=args.maxiter
+        )  # maxiter 0: the starts, evaluated
         traj = gait.trajectory(refine=args.refine)
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     path = traj.save(args.output)
@@ -81,6 +85,18 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
     verdict = "passed" if fine["passed"] else "FAILED " + ",".join(failed)
     print(f"  {f'fine-grid check (x{args.refine})':<24} {verdict}", file=out)
     print(f"  solver                   {s['message']} ({s['iterations']} iterations)", file=out)
+    ms = s.get("multistart", {})
+    if ms:
+        spread = (
+            f", C_Gamma of the feasible ones {ms['cost_best']:.6g} .. {ms['cost_worst']:.6g}"
+            f" (median {ms['cost_median']:.6g}); {ms['reached_best']} within 0.5 % of the best"
+            if ms.get("feasible")
+            else ""
+        )
+        print(
+            f"  multi-start              {ms['feasible']}/{ms['starts']} starts feasible{spread}",
+            file=out,
+        )
     print(f"  wall time                {s['wall_time_s']:.2f} s", file=out)
     progress.verdict(out, f"wrote {path} (physics: gaitsim validate {path} --steps 10)")
     if args.report:
@@ -276,6 +292,14 @@ def add_generate(gsub: argparse._SubParsersAction) -> None:
     _opt(p, "--torque-limit", "torque_limit", None, "actuator torque bound of the optimisation")
     _opt(p, "--velocity-limit", "velocity_limit", None, "joint-rate bound of the optimisation")
     _opt(p, "--refine", "refine", 10, "fine-grid factor of the output")
+    _opt(
+        p,
+        "--starts",
+        "cyclic_starts",
+        8,
+        "starts of the multi-start (step lengths, arm phases, double-support fractions; the"
+        " best kept, every local optimum reported in the solver record)",
+    )
     p.add_argument("--report", default=None, help="JSON report file (default: none)")
     p.add_argument("-o", "--output", default="gait.npz", help="gait file (default: %(default)s)")
     p.set_defaults(func=_cmd_generate)

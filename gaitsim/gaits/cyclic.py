@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from gaitsim import checks, models
+from gaitsim import checks, limits, models
 from gaitsim.errors import GaitsimError
 from gaitsim.gaits import cyclic_grad
 from gaitsim.gaits import kaddar_step as ks
@@ -52,9 +52,18 @@ def problem_for(
     torque_limit: float | None = None,
     velocity_limit: float | None = None,
 ) -> StepProblem:
-    """Builds the step problem for a kaddar9 variant at speed V (m/s)."""
-    if not np.isfinite(speed) or speed <= 0:
-        raise GaitsimError(f"speed must be a finite value > 0 m/s, got {speed!r}")
+    """Builds the step problem for a kaddar9 variant at speed V (m/s).
+
+    Raises:
+        gaitsim.limits.LimitError: a number outside its documented limit (`gaitsim.limits`, the
+            CLI's rules), before any work.
+    """
+    limits.check("speed", speed)
+    limits.check("k", k)
+    limits.check("mu", mu)
+    limits.check("arm_limit_deg", arm_limit_deg, optional=True)
+    limits.check("torque_limit", torque_limit, optional=True)
+    limits.check("velocity_limit", velocity_limit, optional=True)
     variant: dict[str, Any] = {"arms": arms}
     if arms != "bound":
         variant["k"] = float(k)
