@@ -116,7 +116,41 @@ class ContactAnchors:
         return jac, jdq, acc
 
 
-class WholeBodyQP:
+class _WholeBody:
+    """What both whole-body controllers share: the biped's index sets, gains and weights."""
+
+    def __init__(self, biped: Biped, gains: Gains | None, weights: WbcWeights | None):
+        self.biped = biped
+        self.gains = gains or default_gains()
+        self.weights = weights or default_weights()
+        self.act = np.asarray(biped.actuated_dofs)
+        self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
+        self.base = np.array([biped.joint_index(j) for j in _BASE])
+        gear = np.asarray(biped.actuation_matrix)[self.act, np.arange(biped.nu)]
+        self.inv_gear = 1.0 / gear
+        self.lo, self.hi = ctrl_bounds(biped)
+        self.anchors = ContactAnchors(biped, self.weights)
+        self.infeasible_steps = 0
+        self.calls = 0
+
+    def torques(self, model: mujoco.MjModel, data: mujoco.MjData, reference, phase) -> np.ndarray:
+        """`replay.control.Controller`: the controls at the reference sample and phase."""
+        return self(data, reference.qpos, reference.qvel, reference.qacc, tuple(phase.contacts))
+
+    def _tracking(
+        self, data: mujoco.MjData, qpos_ref: np.ndarray, qvel_ref: np.ndarray, qacc_ref: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The desired accelerations (PD law on every coordinate) and their weights, (nv,) each."""
+        g, w = self.gains, self.weights
+        desired = qacc_ref + g.kd * (qvel_ref - data.qvel) + g.kp * (qpos_ref - data.qpos)
+        weight = np.zeros(self.biped.nv)
+        weight[self.act] = w.joints
+        weight[self.base[:2]] = w.base
+        weight[self.base[2]] = w.trunk
+        return desired, weight
+
+
+class WholeBodyQP(_WholeBody):
     """The whole-body QP controller of one biped; see the module docstring."""
 
     def __init__(
@@ -127,26 +161,11 @@ class WholeBodyQP:
         *,
         mu: float | None = None,
     ):
-        self.biped = biped
-        self.gains = gains or default_gains()
-        self.weights = weights or default_weights()
+        super().__init__(biped, gains, weights)
         self.mu = dynamics.floor_friction(biped) if mu is None else float(mu)
-        self.act = np.asarray(biped.actuated_dofs)
-        self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
-        self.base = np.array([biped.joint_index(j) for j in _BASE])
-        gear = np.asarray(biped.actuation_matrix)[self.act, np.arange(biped.nu)]
-        self.inv_gear = 1.0 / gear
-        self.lo, self.hi = ctrl_bounds(biped)
         self._m = np.zeros((biped.nv, biped.nv))
-        self.anchors = ContactAnchors(biped, self.weights)
         self.clipped_steps = 0
-        self.infeasible_steps = 0
-        self.calls = 0
         self.last: dict[str, np.ndarray] = {}
-
-    def torques(self, model: mujoco.MjModel, data: mujoco.MjData, reference, phase) -> np.ndarray:
-        """`replay.control.Controller`: the controls at the reference sample and phase."""
-        return self(data, reference.qpos, reference.qvel, reference.qacc, tuple(phase.contacts))
 
     def __call__(
         self,
@@ -162,7 +181,7 @@ class WholeBodyQP:
         `mujoco.mj_forward`); ``contacts`` are the contact sites the phase holds. The solution
         (qacc, forces by site, controls, solver status) is kept in `last`.
         """
-        b, g, w = self.biped, self.gains, self.weights
+        b, w = self.biped, self.weights
         nv, nu, k = b.nv, b.nu, len(contacts)
         n = nv + 2 * k
         mujoco.mj_fullM(b.model, data, self._m)
@@ -174,11 +193,7 @@ class WholeBodyQP:
         T[:, nv:] = -jac[:, self.act].T * self.inv_gear[:, None]
         t0 = h[self.act] * self.inv_gear
         # objective 1/2 x'Hx + f'x
-        desired = qacc_ref + g.kd * (qvel_ref - data.qvel) + g.kp * (qpos_ref - data.qpos)
-        weight = np.zeros(nv)
-        weight[self.act] = w.joints
-        weight[self.base[:2]] = w.base
-        weight[self.base[2]] = w.trunk
+        desired, weight = self._tracking(data, qpos_ref, qvel_ref, qacc_ref)
         H = np.zeros((n, n))
         H[:nv, :nv] = np.diag(weight)
         H[nv:, nv:] += w.force * np.eye(2 * k)
@@ -250,7 +265,7 @@ class WholeBodyQP:
         return np.asarray(x), f"infeasible ({flag})"
 
 
-class SoftWholeBody:
+class SoftWholeBody(_WholeBody):
     """Whole-body tracking through MuJoCo's own soft contacts (``controller="wbc-soft"``).
 
     The rigid QP of `WholeBodyQP` plans reactions that MuJoCo's soft contacts only give with
@@ -278,19 +293,8 @@ class SoftWholeBody:
     ):
         from replay.soft_contact import SoftContactComputedTorque
 
-        self.biped = biped
-        self.gains = gains or default_gains()
-        self.weights = weights or default_weights()
-        self.act = np.asarray(biped.actuated_dofs)
-        self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
-        self.base = np.array([biped.joint_index(j) for j in _BASE])
-        gear = np.asarray(biped.actuation_matrix)[self.act, np.arange(biped.nu)]
-        self.inv_gear = 1.0 / gear
-        self.lo, self.hi = ctrl_bounds(biped)
+        super().__init__(biped, gains, weights)
         self._exact = SoftContactComputedTorque(biped, self.gains)
-        self.anchors = ContactAnchors(biped, self.weights)
-        self.calls = 0
-        self.infeasible_steps = 0
 
     @property
     def clipped_steps(self) -> int:
@@ -302,10 +306,6 @@ class SoftWholeBody:
         mujoco.mj_inverseSkip(self.biped.model, data, mujoco.mjtStage.mjSTAGE_VEL, 1)
         return np.array(data.qfrc_inverse)
 
-    def torques(self, model: mujoco.MjModel, data: mujoco.MjData, reference, phase) -> np.ndarray:
-        """`replay.control.Controller`: the controls at the reference sample and phase."""
-        return self(data, reference.qpos, reference.qvel, reference.qacc, tuple(phase.contacts))
-
     def __call__(
         self,
         data: mujoco.MjData,
@@ -315,12 +315,8 @@ class SoftWholeBody:
         contacts: tuple[str, ...] = (),
     ) -> np.ndarray:
         """Returns the actuator controls (nu,) at the state in ``data`` (position, velocity)."""
-        g, w, nv = self.gains, self.weights, self.biped.nv
-        des = qacc_ref + g.kd * (qvel_ref - data.qvel) + g.kp * (qpos_ref - data.qpos)
-        weight = np.zeros(nv)
-        weight[self.act] = w.joints
-        weight[self.base[:2]] = w.base
-        weight[self.base[2]] = w.trunk
+        w, nv = self.weights, self.biped.nv
+        des, weight = self._tracking(data, qpos_ref, qvel_ref, qacc_ref)
         r0 = self._qfrc(data, des)
         G = np.empty((nv, nv))
         for j in range(nv):

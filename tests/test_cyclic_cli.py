@@ -191,7 +191,7 @@ def test_multi_start_tries_every_start_and_keeps_the_best(monkeypatch):
     others = [real(problem, x, maxiter=0) for x in starts]
     best = others[0]
     for g in others[1:]:
-        best = sweep._cyclic_better(best, g)
+        best = cyclic_multistart.better(best, g)
     assert gait.cost == best.cost
     assert gait.solver["multistart"]["starts"] == 3
     tried.clear()

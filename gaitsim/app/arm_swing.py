@@ -162,21 +162,12 @@ STUDY_COLUMNS = (
 
 
 def _ds_row(biped, step, options: dict[str, Any], starts: int) -> dict[str, Any]:
-    from gaitsim import impulsive
     from gaitsim.errors import GaitsimError
+    from gaitsim.gaits import aoustin
 
     t0 = time.perf_counter()
     try:
-        ds = impulsive.solve_double_support(
-            biped,
-            step.qpos[-1],
-            step.qvelT,
-            biped.mirror(step.qvel0),
-            hind="left_tip",
-            landing="right_tip",
-            starts=starts,
-            **options,
-        )
+        ds = aoustin.double_support(biped, step, starts=starts, **options)
     except GaitsimError as exc:
         return {"status": "infeasible", "error": str(exc), "starts": starts}
     ratios = [

@@ -66,8 +66,8 @@ def _ballistic_point(
 ) -> tuple[dict[str, Any], dict]:
     import numpy as np
 
-    from gaitsim import impulsive, models
-    from gaitsim.gaits import ballistic
+    from gaitsim import models
+    from gaitsim.gaits import aoustin, ballistic
 
     biped = models.load_model("aoustin7", params_set=params["params_set"])
     step = ballistic.solve_ballistic(
@@ -78,13 +78,9 @@ def _ballistic_point(
         branch=params.get("branch", "knee-forward"),
         warm_start=warm,
     )
-    ds = impulsive.solve_double_support(
+    ds = aoustin.double_support(
         biped,
-        step.qpos[-1],
-        step.qvelT,
-        biped.mirror(step.qvel0),
-        hind="left_tip",
-        landing="right_tip",
+        step,
         mu=params.get("mu"),
         approach=bool(params.get("approach", False)),
         starts=int(params.get("starts", 16)),
@@ -117,17 +113,6 @@ def _arm_period_point(
     biped = models.load_model("kaddar9", arms="passive", k=params["k"])
     measured = pendulum.measure_arm_period(biped, amplitude=params.get("amplitude", 0.01))
     return {"period": measured, "formula": models.summary(biped)["arm_period"]}, {}
-
-
-def _cyclic_better(a, b):
-    """The better of two gaits: feasible first, then lower C_Gamma (else the larger margin)."""
-    if a is None:
-        return b
-    if a.feasible != b.feasible:
-        return a if a.feasible else b
-    if a.feasible:
-        return a if a.cost <= b.cost else b
-    return a if a.solver["worst_margin"] >= b.solver["worst_margin"] else b
 
 
 def solve_cyclic(
@@ -168,7 +153,7 @@ def solve_cyclic(
             if best.feasible:
                 return best, label
         cold = cyclic.optimize(problem, maxiter=maxiter)
-        if best is None or _cyclic_better(best, cold) is cold:
+        if best is None or cyclic_multistart.better(best, cold) is cold:
             best, label = cold, "cold-retry" if warm else "cold"
         return best, label
     gait = cyclic_multistart.optimize_multistart(

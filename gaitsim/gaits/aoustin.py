@@ -116,6 +116,27 @@ def gait_from_solutions(
     return BallisticGait(trajectory=traj, single_support=step, double_support=ds, report=report)
 
 
+def double_support(
+    biped: models.Biped, step: ballistic.BallisticSolution, **options: Any
+) -> impulsive.DoubleSupportSolution:
+    """The least-work impulsive double support that closes a ballistic step into a cyclic gait.
+
+    The pre-impulse state is the step's end, the target the mirrored start (the next step's
+    relabelled initial velocity); the stance tip is the hind tip and the swing tip lands.
+    ``options`` go to `gaitsim.impulsive.solve_double_support` (``mu``, ``approach``,
+    ``starts``, ...).
+    """
+    return impulsive.solve_double_support(
+        biped,
+        step.qpos[-1],
+        step.qvelT,
+        biped.mirror(step.qvel0),
+        hind=f"{step.stance}_tip",
+        landing="right_tip" if step.stance == "left" else "left_tip",
+        **options,
+    )
+
+
 def generate_ballistic(
     *,
     params_set: str = "winter",
@@ -155,17 +176,7 @@ def generate_ballistic(
     step = ballistic.solve_ballistic(
         biped, L=L, T=T, arm_amplitude=arm_amplitude, branch=branch, warm_start=warm_start
     )
-    ds = impulsive.solve_double_support(
-        biped,
-        step.qpos[-1],
-        step.qvelT,
-        biped.mirror(step.qvel0),
-        hind=f"{step.stance}_tip",
-        landing="right_tip" if step.stance == "left" else "left_tip",
-        mu=mu,
-        approach=approach,
-        starts=starts,
-    )
+    ds = double_support(biped, step, mu=mu, approach=approach, starts=starts)
     parameters = {
         "params_set": params_set,
         "L": float(L),
