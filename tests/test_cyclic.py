@@ -27,7 +27,8 @@ def bound_cli(tmp_path_factory):
     with the real optimiser (its problem is ``cyclic.problem_for("bound", speed=1.0)``), run once;
     its report is the bound optimum the other tests compare with."""
     out = tmp_path_factory.mktemp("bound")
-    argv = ["generate", "cyclic", "--arms", "bound", "--speed", "1.0"]
+    # two starts of the multi-start keep the suite's time (the default is 8)
+    argv = ["generate", "cyclic", "--arms", "bound", "--speed", "1.0", "--starts", "2"]
     argv += ["--report", str(out / "report.json"), "-o", str(out / "g.npz")]
     res = subprocess.run(
         [sys.executable, "-m", "gaitsim", *argv], capture_output=True, text=True, timeout=900

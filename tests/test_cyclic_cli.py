@@ -68,7 +68,8 @@ def test_generate_cyclic_writes_a_loadable_trajectory(tmp_path):
 
 def test_generate_cyclic_maxiter_0_evaluates_the_initial_guess(tmp_path):
     code, text = _main(
-        ["generate", "cyclic", "--arms", "active", "--maxiter", "0", "-o", str(tmp_path / "g.npz")]
+        ["generate", "cyclic", "--arms", "active", "--maxiter", "0", "--starts", "1"]
+        + ["-o", str(tmp_path / "g.npz")]
     )
     assert code == 0, text
     assert "not optimised" in text and "0 iterations" in text

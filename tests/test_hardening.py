@@ -103,7 +103,8 @@ def test_3_a_replay_without_samples_reports(tmp_path, capsys):
     import replay
 
     gait = tmp_path / "s.npz"
-    code, out, err = run(["generate", "cyclic", "--maxiter", 0, "--speed", 2.8, "-o", gait], capsys)
+    argv = ["generate", "cyclic", "--maxiter", 0, "--starts", 1, "--speed", 2.8, "-o", gait]
+    code, out, err = run(argv, capsys)
     assert code == 0, err
     recorded = replay.replay(GaitTrajectory.load(gait), steps=2).t.size
     assert recorded == 0  # the case of the issue: a start point that diverges at once
