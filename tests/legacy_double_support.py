@@ -1,5 +1,7 @@
 """The double-support solver as it was before issue 17 (commit 4fb4665), kept verbatim as the
 baseline of `tests/test_ballistic.py`: the global solve must never be worse than this one.
+The impulse system of eqs (4)-(7), the work (10) and the solution record are the core's own
+(`gaitsim.impulsive`, unchanged by issue 17); only the former search is here.
 
 Former design: SVD null-space basis (mixed units), SLSQP on the non-smooth W from a Sobol box of
 half-width 2 max|p_feas| around the least-norm feasible point, Nelder-Mead polish.
@@ -7,151 +9,21 @@ half-width 2 max|p_feas| around the least-norm feasible point, Nelder-Mead polis
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
-import mujoco
 import numpy as np
 import scipy.optimize
 import scipy.stats
 
 from gaitsim import dynamics
 from gaitsim.errors import ModelError
+from gaitsim.impulsive import DoubleSupportSolution, _build_system, impulse_work
 from gaitsim.models import Biped
 
 __all__ = ["DoubleSupportSolution", "impulse_work", "solve_double_support"]
 
 _FEAS_TOL = 1e-9
 _POLISH = 3  # local minima polished by Nelder-Mead
-
-
-def impulse_work(impulse: np.ndarray, v_before: np.ndarray, v_after: np.ndarray) -> np.ndarray:
-    """Returns the work |Gamma theta-dot| of each impulsive joint torque, eq. (10), J.
-
-    During the impulse the joint rate varies linearly from ``v_before`` to ``v_after``; the
-    integral of |I delta(t) theta-dot| is |I| (|v0 + v1| / 2) when the rate keeps its sign and
-    |I| (v0^2 + v1^2) / (2 |v0 - v1|) when it changes sign.
-
-    Args:
-        impulse: joint impulses I, (..., n), N*m*s.
-        v_before: joint rates before, (..., n), rad/s.
-        v_after: joint rates after, (..., n), rad/s.
-    """
-    i, v0, v1 = np.broadcast_arrays(
-        np.asarray(impulse, float), np.asarray(v_before, float), np.asarray(v_after, float)
-    )
-    same = v0 * v1 >= 0
-    denom = np.where(same, 1.0, np.abs(v0 - v1))
-    per = np.where(same, np.abs(v0 + v1) / 2.0, (v0**2 + v1**2) / (2.0 * denom))
-    return np.abs(i) * per
-
-
-@dataclasses.dataclass(frozen=True)
-class DoubleSupportSolution:
-    """The optimal impulsive double support.
-
-    Attributes:
-        qpos: configuration at T, (nq,).
-        qvel_b, qvel_minus, qvel_plus, qvel_a: X-dot^b, X-dot^-, X-dot^+, X-dot^a, (nv,).
-        I_minus, I_plus: joint impulses, (nu,), N*m*s, in actuator order.
-        impulse_R1_minus: hind-tip impulse during I^-, (2,) (I_x, I_z), N*s.
-        impulse_R2: landing-tip impulse of the passive impact, (2,).
-        impulse_R2_plus: landing-tip impulse during I^+, (2,).
-        W: work of the impulsive torques, eq. (10), J.
-        W_terms: per joint (W^-_i, W^+_i), (nu, 2), J.
-        hind_takeoff_velocity: vertical velocity of the hind tip after the impact, m/s (>= 0).
-        landing_velocity: vertical velocity of the landing tip before the impact, m/s.
-        residual: max |A z - c| over the 31 equations (4)-(7).
-        margins: each inequality's slack (>= 0 when it holds), by name.
-        hind_tip, landing_tip: site names.
-        options: mu (None: no friction constraint) and approach.
-        report: starts, local minima spread, null-space dimension, wall time.
-    """
-
-    qpos: np.ndarray
-    qvel_b: np.ndarray
-    qvel_minus: np.ndarray
-    qvel_plus: np.ndarray
-    qvel_a: np.ndarray
-    I_minus: np.ndarray
-    I_plus: np.ndarray
-    impulse_R1_minus: np.ndarray
-    impulse_R2: np.ndarray
-    impulse_R2_plus: np.ndarray
-    W: float
-    W_terms: np.ndarray
-    hind_takeoff_velocity: float
-    landing_velocity: float
-    residual: float
-    margins: dict
-    hind_tip: str
-    landing_tip: str
-    options: dict
-    report: dict
-
-
-@dataclasses.dataclass(frozen=True)
-class _System:
-    """The 31 x 36 linear system and the index blocks of z."""
-
-    a: np.ndarray
-    c: np.ndarray
-    blocks: dict[str, slice]
-    j1: np.ndarray
-    j2: np.ndarray
-
-
-def _build_system(
-    biped: Biped,
-    data: mujoco.MjData,
-    hind: str,
-    landing: str,
-    qvel_b: np.ndarray,
-    qvel_a: np.ndarray,
-) -> _System:
-    nv, nu = biped.nv, biped.nu
-    m = dynamics.mass_matrix(biped, data)
-    b = biped.actuation_matrix
-    j1 = dynamics.contact_jacobian(biped, data, (hind,))
-    j2 = dynamics.contact_jacobian(biped, data, (landing,))
-    sizes = [
-        ("qvel_minus", nv),
-        ("I_minus", nu),
-        ("R1_minus", 2),
-        ("qvel_plus", nv),
-        ("R2", 2),
-        ("I_plus", nu),
-        ("R2_plus", 2),
-    ]
-    blocks, start = {}, 0
-    for name, size in sizes:
-        blocks[name] = slice(start, start + size)
-        start += size
-    a = np.zeros((3 * nv + 4, start))
-    c = np.zeros(3 * nv + 4)
-    r = 0
-    # (4): A (X- - Xb) = D I- + J1^T R1-;  J1 X- = 0
-    a[r : r + nv, blocks["qvel_minus"]] = m
-    a[r : r + nv, blocks["I_minus"]] = -b
-    a[r : r + nv, blocks["R1_minus"]] = -j1.T
-    c[r : r + nv] = m @ qvel_b
-    r += nv
-    a[r : r + 2, blocks["qvel_minus"]] = j1
-    r += 2
-    # (5): A (X+ - X-) = J2^T R2
-    a[r : r + nv, blocks["qvel_plus"]] = m
-    a[r : r + nv, blocks["qvel_minus"]] = -m
-    a[r : r + nv, blocks["R2"]] = -j2.T
-    r += nv
-    # (6): J2 X+ = 0
-    a[r : r + 2, blocks["qvel_plus"]] = j2
-    r += 2
-    # (7): A (Xa - X+) = D I+ + J2^T R2+
-    a[r : r + nv, blocks["qvel_plus"]] = -m
-    a[r : r + nv, blocks["I_plus"]] = -b
-    a[r : r + nv, blocks["R2_plus"]] = -j2.T
-    c[r : r + nv] = -m @ qvel_a
-    return _System(a=a, c=c, blocks=blocks, j1=j1, j2=j2)
 
 
 def solve_double_support(
