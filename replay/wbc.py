@@ -302,9 +302,8 @@ class SoftWholeBody(_WholeBody):
         return self._exact.clipped_steps
 
     def _qfrc(self, data: mujoco.MjData, qacc: np.ndarray) -> np.ndarray:
-        data.qacc[:] = qacc
-        mujoco.mj_inverseSkip(self.biped.model, data, mujoco.mjtStage.mjSTAGE_VEL, 1)
-        return np.array(data.qfrc_inverse)
+        """MuJoCo's inverse dynamics ``qfrc_inverse(qacc)`` at the state (the exact solve's)."""
+        return self._exact._qfrc(data, qacc)
 
     def __call__(
         self,
