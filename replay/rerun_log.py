@@ -528,7 +528,11 @@ def _blueprint(result: ReplayResult, biped: models.Biped) -> rrb.Blueprint:
         )
         for c in _check_series(result)
     ]
-    x0 = float(result.qpos[0, biped.joint_index("rootx")]) if result.t.size else 0.0
+    x = result.qpos[:, biped.joint_index("rootx")] if result.t.size else np.zeros(1)
+    # the eye frames the whole walk: the web viewer (0.41) does not move the eye with the tracked
+    # entity, and a viewer opens at the end of the run, where an eye left at the start sees nothing
+    x_mid, span = 0.5 * float(x.min() + x.max()), float(x.max() - x.min())
+    distance = max(3.5, 0.9 * span + 2.5)  # m: a 1.6 m tall biped and its whole path in view
     plots = rrb.Tabs(
         rrb.Grid(
             *[rrb.TimeSeriesView(name=f"{j} (rad)", origin=f"/plots/joints/{j}") for j in joints],
@@ -550,11 +554,11 @@ def _blueprint(result: ReplayResult, biped: models.Biped) -> rrb.Blueprint:
     view3d = rrb.Spatial3DView(
         name="biped",
         origin="/world",
-        # the eye starts beside the first pose and follows the root body (the trunk) as it walks
+        # the eye frames the whole walk and names the trunk to follow (viewers that track it)
         eye_controls=rrb.EyeControls3D(
             kind=rrb.Eye3DKind.Orbital,
-            position=(x0, -3.5, 1.0),
-            look_target=(x0, 0.0, 0.8),
+            position=(x_mid, -distance, 1.0),
+            look_target=(x_mid, 0.0, 0.8),
             eye_up=(0.0, 0.0, 1.0),
             tracking_entity=tracking_entity(biped),
         ),

@@ -173,6 +173,20 @@ def test_layout_follows_the_trunk_and_every_panel_is_logged(recording, batches, 
         assert path not in batches
 
 
+def test_the_eye_frames_the_whole_walk(recording, replay_10):
+    """The viewer opens at the end of the run: the eye looks at the middle of the path from far
+    enough to see all of it (the web viewer does not move the eye with the tracked entity)."""
+    biped = models.load_model(replay_10.model, **replay_10.variant)
+    (view3d,) = [
+        v for v in _views(recording).values() if v.get("ViewBlueprint:class_identifier") == ["3D"]
+    ]
+    x = replay_10.qpos[:, biped.joint_index("rootx")]
+    (target,), (eye,) = view3d["EyeControls3D:look_target"], view3d["EyeControls3D:position"]
+    assert target[0] == pytest.approx(0.5 * (x.min() + x.max()), abs=1e-5)
+    assert x.max() - x.min() > 4.0  # ten steps of 0.45 m
+    assert -eye[1] >= 0.9 * (x.max() - x.min()) + 2.5 - 1e-5  # the path fits the view
+
+
 def test_timelines_are_sorted_for_every_entity(batches):
     _assert_timelines_sorted(batches)
     assert "/plots/torque/reference" in batches  # the reference series, cut per replayed step
