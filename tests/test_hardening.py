@@ -392,13 +392,16 @@ def test_a_python_m_gaitsim_run_exits_2_without_traceback(tmp_path):
 def test_ctrl_c_ends_a_generator_within_seconds_with_exit_130(tmp_path):
     import signal
 
+    # the cyclic multi-start (8 optimisations of about 10 s each) is still running after 4 s;
+    # the ballistic generator, now about 2 s, could finish before the signal
+    argv = ["generate", "cyclic", "--speed", "1.0", "-o", str(tmp_path / "g.npz")]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gaitsim", "generate", "ballistic", "-o", str(tmp_path / "g.npz")],
+        [sys.executable, "-m", "gaitsim", *argv],
         cwd=tmp_path,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(4.0)  # imports done, the BVP or the W minimisation running
+    time.sleep(4.0)  # imports done, the optimisation running
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
     try:

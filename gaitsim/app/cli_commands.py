@@ -16,12 +16,13 @@ from gaitsim.app.cli_common import (
     default_of,
     executor_arguments,
     limit_text,
+    limited_option,
     number,
     span,
     sweep_options,
 )
 from gaitsim.errors import ModelError, TrajectoryError
-from gaitsim.limits import LIMITS, MAX_COPIES, MAX_SWEEP_POINTS
+from gaitsim.limits import MAX_COPIES, MAX_SWEEP_POINTS
 
 __all__ = ["add_commands", "run_demo"]
 
@@ -436,25 +437,14 @@ def _sweep_parsers(ssub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_sweep_arm_period)
 
 
-def _opt(p: argparse.ArgumentParser, flag: str, limit: str, default, text: str, **kw) -> None:
-    kind = int if LIMITS[limit].integer else float
-    p.add_argument(
-        flag,
-        type=number(limit, kind=kind),
-        default=default,
-        help=f"{text}, {limit_text(limit)} (default: %(default)s)",
-        **kw,
-    )
-
-
 def _robustness_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "robustness",
         help="replay perturbed copies of a gait in one mujoco.batch run: survival versus push",
     )
     p.add_argument("gait", help="gait file (.npz)")
-    _opt(p, "--steps", "steps", 5, "steps each copy must complete to survive")
-    _opt(p, "--n", "copies", 1, "copies per push size (noise seeds 0..n-1)")
+    limited_option(p, "--steps", "steps", 5, "steps each copy must complete to survive")
+    limited_option(p, "--n", "copies", 1, "copies per push size (noise seeds 0..n-1)")
     p.add_argument(
         "--push",
         type=span("push"),
@@ -468,9 +458,13 @@ def _robustness_parser(sub: argparse._SubParsersAction) -> None:
         default=1,
         help="step of the push, 0 .. STEPS-1 (0: the first step; default: %(default)s)",
     )
-    _opt(p, "--push-phase", "push_phase", 0.5, "fraction of that step at which the push acts")
-    _opt(p, "--mass-scale", "mass_scale", 1.0, "factor on the simulated link masses")
-    _opt(p, "--inertia-scale", "inertia_scale", 1.0, "factor on the simulated link inertias")
+    limited_option(
+        p, "--push-phase", "push_phase", 0.5, "fraction of that step at which the push acts"
+    )
+    limited_option(p, "--mass-scale", "mass_scale", 1.0, "factor on the simulated link masses")
+    limited_option(
+        p, "--inertia-scale", "inertia_scale", 1.0, "factor on the simulated link inertias"
+    )
     p.add_argument(
         "--friction",
         type=number("friction"),
@@ -483,8 +477,8 @@ def _robustness_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         help=f"actuator torque limit, {limit_text('torque_limit')} (default: the model's)",
     )
-    _opt(p, "--qpos-noise", "qpos_noise", 0.0, "initial joint-angle noise (std)")
-    _opt(p, "--qvel-noise", "qvel_noise", 0.0, "initial joint-rate noise (std)")
+    limited_option(p, "--qpos-noise", "qpos_noise", 0.0, "initial joint-angle noise (std)")
+    limited_option(p, "--qvel-noise", "qvel_noise", 0.0, "initial joint-rate noise (std)")
     p.add_argument(
         "--workers",
         type=number("workers", kind=int),

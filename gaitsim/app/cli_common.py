@@ -13,6 +13,7 @@ __all__ = [
     "default_of",
     "executor_arguments",
     "limit_text",
+    "limited_option",
     "number",
     "parse_range",
     "span",
@@ -86,6 +87,21 @@ def sweep_options(args: argparse.Namespace) -> dict[str, Any]:
         "resume": args.resume,
         "point_time_limit": getattr(args, "time_limit", None) or None,
     }
+
+
+def limited_option(
+    p: argparse.ArgumentParser, flag: str, limit: str, default: Any, text: str, **kw: Any
+) -> None:
+    """Adds a number option checked against ``LIMITS[limit]``; the help shows limit and default."""
+    kind = int if limits.LIMITS[limit].integer else float
+    shown = "none" if default is None else "%(default)s"
+    p.add_argument(
+        flag,
+        type=number(limit, kind=kind),
+        default=default,
+        help=f"{text}, {limit_text(limit)} (default: {shown})",
+        **kw,
+    )
 
 
 def executor_arguments(p: argparse.ArgumentParser, *, default_output: str) -> None:

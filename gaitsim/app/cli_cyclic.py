@@ -22,12 +22,12 @@ from gaitsim.app import plans
 from gaitsim.app.cli_common import (
     executor_arguments,
     limit_text,
-    number,
+    limited_option,
     parse_range,
     sweep_options,
 )
 from gaitsim.errors import ModelError
-from gaitsim.limits import LIMITS, MAX_SWEEP_POINTS
+from gaitsim.limits import MAX_SWEEP_POINTS
 
 __all__ = ["add_generate", "add_sweep"]
 
@@ -260,22 +260,15 @@ def _resonances(rows: list[dict[str, Any]], ks: list[float], out: IO[str]) -> No
 
 
 # --- wiring --------------------------------------------------------------------------------------
-def _opt(p: argparse.ArgumentParser, flag: str, limit: str, default: Any, text: str) -> None:
-    kind = int if LIMITS[limit].integer else float
-    shown = "none" if default is None else "%(default)s"
-    p.add_argument(
-        flag,
-        type=number(limit, kind=kind),
-        default=default,
-        help=f"{text}, {limit_text(limit)} (default: {shown})",
-    )
 
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default="kaddar9", help="model id (default: %(default)s)")
-    _opt(p, "--mu", "mu", 0.7, "friction coefficient of the floor")
-    _opt(p, "--arm-limit", "arm_limit_deg", 60.0, "max |q6|, |q7|")
-    _opt(p, "--maxiter", "maxiter", 200, "SLSQP iterations (0: evaluate the initial guess only)")
+    limited_option(p, "--mu", "mu", 0.7, "friction coefficient of the floor")
+    limited_option(p, "--arm-limit", "arm_limit_deg", 60.0, "max |q6|, |q7|")
+    limited_option(
+        p, "--maxiter", "maxiter", 200, "SLSQP iterations (0: evaluate the initial guess only)"
+    )
 
 
 def add_generate(gsub: argparse._SubParsersAction) -> None:
@@ -287,12 +280,16 @@ def add_generate(gsub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--arms", default="active", choices=list(ARMS), help="arm mode (default: %(default)s)"
     )
-    _opt(p, "--k", "k", 0.0, "shoulder spring")
-    _opt(p, "--speed", "speed", 1.0, "walking speed V")
-    _opt(p, "--torque-limit", "torque_limit", None, "actuator torque bound of the optimisation")
-    _opt(p, "--velocity-limit", "velocity_limit", None, "joint-rate bound of the optimisation")
-    _opt(p, "--refine", "refine", 10, "fine-grid factor of the output")
-    _opt(
+    limited_option(p, "--k", "k", 0.0, "shoulder spring")
+    limited_option(p, "--speed", "speed", 1.0, "walking speed V")
+    limited_option(
+        p, "--torque-limit", "torque_limit", None, "actuator torque bound of the optimisation"
+    )
+    limited_option(
+        p, "--velocity-limit", "velocity_limit", None, "joint-rate bound of the optimisation"
+    )
+    limited_option(p, "--refine", "refine", 10, "fine-grid factor of the output")
+    limited_option(
         p,
         "--starts",
         "cyclic_starts",
@@ -332,8 +329,10 @@ def add_sweep(ssub: argparse._SubParsersAction) -> None:
         help="a chain along k at the single --speeds value (default 1.0), e.g. 0:20:0.5 (Fig. 12)"
         " (default: none)",
     )
-    _opt(p, "--replay-steps", "replay_steps", 10, "MuJoCo replay steps per point (0: none)")
-    _opt(
+    limited_option(
+        p, "--replay-steps", "replay_steps", 10, "MuJoCo replay steps per point (0: none)"
+    )
+    limited_option(
         p,
         "--starts",
         "cyclic_starts",

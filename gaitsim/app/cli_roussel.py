@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import IO, Any
+from typing import IO
 
 from gaitsim import jsonio
 from gaitsim.app import outputs, pipelines, progress
-from gaitsim.app.cli_common import limit_text, number
+from gaitsim.app.cli_common import limited_option
 from gaitsim.errors import ModelError
 from gaitsim.gaits import roussel
-from gaitsim.limits import LIMITS
 
 __all__ = ["add_commands"]
 
@@ -76,16 +75,6 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str] | None = None) -> int:
     return 0
 
 
-def _opt(p: argparse.ArgumentParser, flag: str, limit: str, default: Any, text: str) -> None:
-    kind = int if LIMITS[limit].integer else float
-    p.add_argument(
-        flag,
-        type=number(limit, kind=kind),
-        default=default,
-        help=f"{text}, {limit_text(limit)} (default: %(default)s)",
-    )
-
-
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--dynamics",
@@ -93,9 +82,9 @@ def _common(p: argparse.ArgumentParser) -> None:
         choices=["simplified", "full"],
         help="the paper's simplified dynamics or the full model's (default: %(default)s)",
     )
-    _opt(p, "--S", "S", 0.6, "step length")
-    _opt(p, "--T", "roussel_T", 1.0, "single-support duration")
-    _opt(p, "--knee-bend", "knee_bend", 0.25, "boundary knee flexion")
+    limited_option(p, "--S", "S", 0.6, "step length")
+    limited_option(p, "--T", "roussel_T", 1.0, "single-support duration")
+    limited_option(p, "--knee-bend", "knee_bend", 0.25, "boundary knee flexion")
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -129,17 +118,17 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     ):
         q = gsub.add_parser(method, help=text)
         _common(q)
-        _opt(q, "--N", "N", 10, "PCTC intervals")
+        limited_option(q, "--N", "N", 10, "PCTC intervals")
         q.add_argument(
             "--integrator",
             default="euler",
             choices=list(roussel.INTEGRATORS),
             help="PCTC integrator (default: %(default)s)",
         )
-        _opt(q, "--substeps", "substeps", 4, "RK4 substeps per interval")
-        _opt(q, "--m", "m", 5, "polynomial order")
-        _opt(q, "--K", "K", 4, "Fourier harmonics")
-        _opt(q, "--maxiter", "maxiter", 300, "optimiser iterations")
+        limited_option(q, "--substeps", "substeps", 4, "RK4 substeps per interval")
+        limited_option(q, "--m", "m", 5, "polynomial order")
+        limited_option(q, "--K", "K", 4, "Fourier harmonics")
+        limited_option(q, "--maxiter", "maxiter", 300, "optimiser iterations")
         q.add_argument("--replay", action="store_true", help="replay in MuJoCo (default: off)")
         q.add_argument("--report", default=None, help="JSON report file (default: none)")
         q.add_argument(
