@@ -142,6 +142,7 @@ LIMITS: dict[str, Limit] = {
     "refine": Limit(1, 100, "", integer=True, why="a bounded fine grid"),
     "torque_limit": _pos(10000.0, "N*m"),
     "velocity_limit": _pos(1000.0, "rad/s"),
+    "d_max": Limit(0.2, 2.0, "m", low_open=True, why="a step shorter than two legs"),
     "cyclic_starts": Limit(1, 64, "", integer=True, why="local optimisations are bounded"),
     "replay_steps": Limit(0, 1000, "steps", integer=True, why="0: no replay"),
     # roussel4 (Roussel et al.)

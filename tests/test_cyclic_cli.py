@@ -111,6 +111,7 @@ def test_sweep_cyclic_rows_hold_cost_and_replay_verdict_and_resume_recomputes_no
         assert r["status"] == "ok" and float(r["C_Gamma"]) > 0
         assert r["replay_passed"] in ("True", "False") and r["replay_steps_completed"] != ""
         assert r["replay_ff_passed"] in ("True", "False")  # the feedforward controller's verdict
+        assert r["replay_wbcs_passed"] in ("True", "False")  # the soft whole-body QP's
         assert r["fine_check_passed"] in ("True", "False")
     assert len(solve_calls) == 2
     store = sorted((tmp_path / "c.csv.points").glob("*.json"))

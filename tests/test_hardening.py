@@ -298,7 +298,7 @@ def test_10_a_killed_writes_temporary_is_removed_by_the_next_write(tmp_path):
 def test_10_point_files_are_standard_json(tmp_path):
     store = tmp_path / "p"
     store.mkdir()
-    sweep._write_point(store, {"key": "abc", "result": {"W": float("nan"), "x": float("inf")}})
+    sweep.write_point(store, {"key": "abc", "result": {"W": float("nan"), "x": float("inf")}})
 
     def strict(constant):
         raise ValueError(constant)

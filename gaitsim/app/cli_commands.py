@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitsim.app import cli_cyclic, outputs, pipelines, plans, progress
+from gaitsim.app import cli_cyclic, cli_top_speed, outputs, pipelines, plans, progress
 from gaitsim.app.cli_common import (
     default_of,
     executor_arguments,
@@ -537,5 +537,6 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     ssub = sw.add_subparsers(dest="generator", required=True)
     _sweep_parsers(ssub)
     cli_cyclic.add_sweep(ssub)
+    cli_top_speed.add_sweep(ssub)
     _robustness_parser(sub)
     _validate_parser(sub)

@@ -58,6 +58,7 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
         arm_limit_deg=args.arm_limit,
         torque_limit=args.torque_limit,
         velocity_limit=args.velocity_limit,
+        d_max=args.d_max,
     )
     what = f"{args.starts} starts of SLSQP, at most {args.maxiter} iterations each"
     with progress.working(f"optimising the cyclic step ({what})"):
@@ -162,6 +163,8 @@ def _cmd_sweep(args: argparse.Namespace, out: IO[str]) -> int:
     extra["replay_steps"] = args.replay_steps
     if args.starts > 1:  # points of earlier sweeps (one start) keep their keys
         extra["starts"] = args.starts
+    if args.d_max != 1.0:  # likewise: the default bound is not in the key
+        extra["d_max"] = args.d_max
     plan = plans.cyclic_chains(arms, ks, speeds, k_scan=k_scan, **extra)
     rows = sweep.run_sweep("cyclic", plan, **sweep_options(args))
     _table(rows, out, k_scan=k_scan, replay_steps=args.replay_steps)
@@ -268,6 +271,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     limited_option(p, "--arm-limit", "arm_limit_deg", 60.0, "max |q6|, |q7|")
     limited_option(
         p, "--maxiter", "maxiter", 200, "SLSQP iterations (0: evaluate the initial guess only)"
+    )
+    limited_option(
+        p, "--d-max", "d_max", 1.0, "upper bound of the step length d (ours, not the paper's)"
     )
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["ballistic_chains", "cyclic_chains"]
+__all__ = ["ballistic_chains", "committed_cyclic", "cyclic_chains"]
 
 
 def ballistic_chains(
@@ -68,3 +68,26 @@ def cyclic_chains(
                 continue
             plan.append([{"arms": a, "k": k, "speed": v, **extra} for v in sorted(speeds)])
     return plan
+
+
+#: The committed kaddar9 sweeps in ``results/`` and the parameters of their points (the
+#: README's ``gaitsim sweep cyclic`` commands): notebook 02 reads them in full mode with
+#: exactly these keys, and a test checks that every point is committed.
+COMMITTED_SPEEDS = (0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.2)
+COMMITTED_KSCAN = (0.0, 1.0, 2.0, 3.0, 3.5, 3.75, 4.0, 4.25, 4.5, 5.0, 6.0, 8.0, 10.0)
+
+
+def committed_cyclic() -> dict[str, list[list[dict[str, Any]]]]:
+    """The chains of each committed kaddar9 sweep, by its CSV name in ``results/``."""
+    base = {"mu": 0.7, "arm_limit_deg": 60.0, "maxiter": 200, "replay_steps": 10, "starts": 8}
+    return {
+        "kaddar9_cyclic_speed.csv": cyclic_chains(
+            ["bound", "active", "passive"], [0.0], list(COMMITTED_SPEEDS), **base
+        ),
+        "kaddar9_cyclic_spring.csv": cyclic_chains(
+            ["active", "passive"], [4.8], [1.0, 1.4], **base
+        ),
+        "kaddar9_cyclic_kscan.csv": cyclic_chains(
+            ["passive"], list(COMMITTED_KSCAN), [1.0], k_scan=True, **base
+        ),
+    }

@@ -44,10 +44,13 @@ __all__ = [
     "EXECUTORS",
     "GENERATORS",
     "point_key",
+    "read_point",
     "run_chain",
+    "run_point",
     "run_sweep",
     "load_rows",
     "solve_cyclic",
+    "write_point",
 ]
 
 EXECUTORS = ("serial", "local", "dask")
@@ -126,6 +129,7 @@ def solve_cyclic(
     x0: Sequence[float] | None = None,
     starts: int = 1,
     seed: int = 0,
+    d_max: float = 1.0,
 ):
     """Optimises one cyclic kaddar9 step from ``x0`` (a warm start) and cold starts.
 
@@ -134,7 +138,8 @@ def solve_cyclic(
     start) and keeps the best (feasible first, then the lower C_Gamma, else the larger worst
     margin); its report, with the spread of the local optima, is ``gait.solver["multistart"]``.
     With one start and a warm start, the cold start runs only when the warm one ends
-    infeasible. ``maxiter`` 0 evaluates the start points without optimising.
+    infeasible. ``maxiter`` 0 evaluates the start points without optimising. ``d_max`` bounds
+    the step length (our bound; lifted to show whether an optimum depends on it).
 
     Returns:
         (gait, start): the `CyclicGait` and where it came from: ``"warm"``, ``"cold"`` (start
@@ -144,7 +149,9 @@ def solve_cyclic(
 
     from gaitsim.gaits import cyclic, cyclic_multistart
 
-    problem = cyclic.problem_for(arms, speed=speed, k=k, mu=mu, arm_limit_deg=arm_limit_deg)
+    problem = cyclic.problem_for(
+        arms, speed=speed, k=k, mu=mu, arm_limit_deg=arm_limit_deg, d_max=d_max
+    )
     warm = [] if x0 is None or len(x0) != len(problem.layout.names) else [np.asarray(x0, float)]
     if starts <= 1:
         best, label = None, ""
@@ -170,7 +177,7 @@ def _cyclic_point(
 
     Params: ``arms``, ``k``, ``speed`` and optionally ``mu``, ``arm_limit_deg``, ``maxiter``
     (0: no optimisation), ``starts`` (default 1; more: the multi-start of `solve_cyclic`) and
-    its ``seed`` (default 0),
+    its ``seed`` (default 0), ``d_max`` (the step-length bound, default 1.0 m),
     ``replay_steps`` (default 10; 0 skips the physics replay). See `solve_cyclic` for the warm
     start and its cold retry.
     """
@@ -192,6 +199,7 @@ def _cyclic_point(
         x0=x0,
         starts=int(params.get("starts", 1)),
         seed=int(params.get("seed", 0)),
+        d_max=float(params.get("d_max", 1.0)),
     )
     problem = gait.problem
     multi = gait.solver.get("multistart")
@@ -232,6 +240,13 @@ def _cyclic_point(
             controller="feedforward",
             prefix="replay_ff",
         ),
+        # and under the soft-contact whole-body QP (replay.wbc.SoftWholeBody)
+        **pipelines.replay_verdict(
+            traj,
+            int(params.get("replay_steps", 10)),
+            controller="wbc-soft",
+            prefix="replay_wbcs",
+        ),
     }
     return row, {"arms": arms, "x": np.asarray(gait.x, float).tolist()}
 
@@ -253,12 +268,14 @@ def _point_files(store: Path) -> list[Path]:
     return sorted(p for p in store.glob("*.json") if not p.name.startswith(".") and p.name != PLAN)
 
 
-def _write_point(store: Path, record: dict[str, Any]) -> None:
+def write_point(store: Path, record: dict[str, Any]) -> None:
+    """Persists a point's record atomically as ``store/KEY.json``."""
     with atomic_path(store / f"{record['key']}.json") as tmp:
         tmp.write_text(jsonio.dumps(record, indent=None))
 
 
-def _read_point(store: Path, key: str) -> dict[str, Any] | None:
+def read_point(store: Path, key: str) -> dict[str, Any] | None:
+    """The stored record of ``key`` in ``store``, or None."""
     path = store / f"{key}.json"
     if not path.exists():
         return None
@@ -284,41 +301,58 @@ def run_chain(
     A point that runs past ``time_limit`` seconds (`gaitsim.limits.time_limit`) is a failed
     point too.
     """
-    from gaitsim import limits
-
-    fn = GENERATORS[generator]
     folder = Path(store)
     records = []
     warm = None
     for params in chain:
         key = point_key({"generator": generator, **params})
-        old = _read_point(folder, key) if resume else None
+        old = read_point(folder, key) if resume else None
         if old is not None:
             records.append(old)
             warm = old.get("state") or None
             if on_point is not None:
                 on_point()
             continue
-        t0 = time.perf_counter()
-        record: dict[str, Any] = {"key": key, "generator": generator, "params": dict(params)}
-        try:
-            with limits.time_limit(time_limit, f"sweep point {key}"):
-                row, state = fn(dict(params), warm)
-            record.update(status="ok", result=row, error="", state=state)
-            warm = state or None
-        except (GaitsimError, ArithmeticError, ValueError, RuntimeError, TypeError) as exc:
-            # record and go on; the chain continues cold
-            text = str(exc).splitlines()[0][:300] if str(exc) else ""
-            if not isinstance(exc, GaitsimError):
-                text = f"internal: {type(exc).__name__}: {text}"
-            record.update(status="failed", result={}, error=text, state={})
-            warm = None
-        record["wall_time"] = time.perf_counter() - t0
-        _write_point(folder, record)
+        record = run_point(generator, params, warm, key=key, time_limit=time_limit)
+        warm = record["state"] or None  # a failed point: the chain goes on cold
+        write_point(folder, record)
         records.append(record)
         if on_point is not None:
             on_point()
     return records
+
+
+def run_point(
+    generator: str,
+    params: dict[str, Any],
+    warm: dict[str, Any] | list | None,
+    *,
+    key: str | None = None,
+    time_limit: float | None = None,
+) -> dict[str, Any]:
+    """Solves one point warm-started from ``warm``; returns its record (not persisted).
+
+    A point whose generator raises is a failed record with the error's first line
+    (`GaitsimError`: the message; any other exception: its type and message, marked
+    ``internal``) and an empty state; so is a point past ``time_limit`` seconds.
+    """
+    from gaitsim import limits
+
+    fn = GENERATORS[generator]
+    key = key or point_key({"generator": generator, **params})
+    t0 = time.perf_counter()
+    record: dict[str, Any] = {"key": key, "generator": generator, "params": dict(params)}
+    try:
+        with limits.time_limit(time_limit, f"sweep point {key}"):
+            row, state = fn(dict(params), warm)
+        record.update(status="ok", result=row, error="", state=state)
+    except (GaitsimError, ArithmeticError, ValueError, RuntimeError, TypeError) as exc:
+        text = str(exc).splitlines()[0][:300] if str(exc) else ""
+        if not isinstance(exc, GaitsimError):
+            text = f"internal: {type(exc).__name__}: {text}"
+        record.update(status="failed", result={}, error=text, state={})
+    record["wall_time"] = time.perf_counter() - t0
+    return record
 
 
 def load_rows(out: str | os.PathLike[str]) -> list[dict[str, Any]]:
@@ -484,7 +518,13 @@ def _validate_points(generator: str, chains: Sequence[Sequence[dict[str, Any]]])
     names = {
         "ballistic": {"L": "L", "T": "T", "arm_amplitude_deg": "arm_amplitude_deg", "mu": "mu"},
         "arm_period": {"k": "arm_k"},
-        "cyclic": {"speed": "speed", "k": "k", "mu": "mu", "arm_limit_deg": "arm_limit_deg"},
+        "cyclic": {
+            "speed": "speed",
+            "k": "k",
+            "mu": "mu",
+            "arm_limit_deg": "arm_limit_deg",
+            "d_max": "d_max",
+        },
     }[generator]
     integers = {"starts": "starts", "maxiter": "maxiter", "replay_steps": "replay_steps"}
     if generator == "cyclic":

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import scipy.optimize
+import threadpoolctl
 
 from gaitsim import checks, limits, models
 from gaitsim.errors import GaitsimError
@@ -51,8 +52,11 @@ def problem_for(
     arm_limit_deg: float | None = 60.0,
     torque_limit: float | None = None,
     velocity_limit: float | None = None,
+    d_max: float = 1.0,
 ) -> StepProblem:
     """Builds the step problem for a kaddar9 variant at speed V (m/s).
+
+    ``d_max`` bounds the step length d (m; default 1.0, our bound, not the paper's).
 
     Raises:
         gaitsim.limits.LimitError: a number outside its documented limit (`gaitsim.limits`, the
@@ -64,6 +68,7 @@ def problem_for(
     limits.check("arm_limit_deg", arm_limit_deg, optional=True)
     limits.check("torque_limit", torque_limit, optional=True)
     limits.check("velocity_limit", velocity_limit, optional=True)
+    limits.check("d_max", d_max)
     variant: dict[str, Any] = {"arms": arms}
     if arms != "bound":
         variant["k"] = float(k)
@@ -77,6 +82,7 @@ def problem_for(
         arm_limit=None if arm_limit_deg is None else float(np.deg2rad(arm_limit_deg)),
         torque_limit=torque_limit,
         velocity_limit=velocity_limit,
+        d_max=float(d_max),
     )
 
 
@@ -150,11 +156,11 @@ def _scales(layout: Layout) -> np.ndarray:
     return np.array([5.0 if "d@" in n else 1.0 for n in layout.names])
 
 
-def _bounds(layout: Layout) -> list[tuple[float, float]]:
+def _bounds(layout: Layout, d_max: float = 1.0) -> list[tuple[float, float]]:
     out = []
     for n in layout.names:
         if n == "d":
-            out.append((0.2, 1.0))
+            out.append((0.2, d_max))
         elif n == "Tds/T":
             out.append((0.03, 0.6))
         elif "d@" in n:
@@ -248,8 +254,25 @@ def optimize(
     ``maxiter`` 0 evaluates the start point without optimising (quick looks, smoke tests).
     Gradients are exact (`cyclic_grad`). With the dense swing clearance, a first stage with the
     clearance at the nodes only runs until its first feasible iterate (``stop_when_feasible``)
-    and starts the second.
+    and starts the second. BLAS runs on one thread: the problems are small, threads only
+    contend (3.5x the CPU time for the same wall time, measured) and change the rounding, so
+    the optimum would depend on the machine's thread count.
     """
+    with threadpoolctl.threadpool_limits(1):
+        return _optimize(problem, x0, maxiter=maxiter, ftol=ftol, tol=tol,
+                         stop_when_feasible=stop_when_feasible)  # fmt: skip
+
+
+def _optimize(
+    problem: StepProblem,
+    x0: np.ndarray | None,
+    *,
+    maxiter: int,
+    ftol: float,
+    tol: float,
+    stop_when_feasible: bool,
+) -> CyclicGait:
+    """`optimize` on the calling thread's BLAS settings."""
     layout = problem.layout
     x0 = initial_guess(problem) if x0 is None else np.asarray(x0, float)
     if x0.shape != (len(layout.names),):
@@ -268,7 +291,9 @@ def optimize(
         return _gait(problem, x0, ev, solver, tol)
     scale = _scales(layout)
     cache = _Cache(problem, scale)
-    bounds = [(lo / s, hi / s) for (lo, hi), s in zip(_bounds(layout), scale, strict=True)]
+    bounds = [
+        (lo / s, hi / s) for (lo, hi), s in zip(_bounds(layout, problem.d_max), scale, strict=True)
+    ]
     z0 = np.clip(x0 / scale, [b[0] for b in bounds], [b[1] for b in bounds])
     cons = [
         {
@@ -310,7 +335,7 @@ def optimize(
     stages = []
     if problem.dense_clearance:
         # stage 1: swing clearance at the nodes only (a much easier start), then the dense grid
-        coarse = optimize(dataclasses.replace(problem, dense_clearance=False), x0,
+        coarse = _optimize(dataclasses.replace(problem, dense_clearance=False), x0,
                           maxiter=maxiter, ftol=ftol, tol=tol, stop_when_feasible=True)  # fmt: skip
         stages.append(dict(coarse.solver))
         z0 = np.clip(coarse.x / scale, [b[0] for b in bounds], [b[1] for b in bounds])
@@ -514,6 +539,12 @@ def fine_check(gait: CyclicGait, fine: Evaluation) -> dict[str, Any]:
     takeoff_v = float(np.min(fine.ineq[g["takeoff"]])) * 0.1
     res.append(checks.takeoff(fine.T_ds, takeoff_v, source="reference", tol=_TOL * 0.1,
                               contact="right_heel,right_toe"))  # fmt: skip
+    # double support: the front toe above the floor until it lands at the end, the rear heel
+    # above it throughout, the end included (the optimiser's ds_clearance, 1e-8 m tolerance)
+    hds = site_heights(problem.biped, ds.qpos, ("left_toe", "right_heel"))
+    res.append(checks.clearance(ds.t[1:], np.r_[hds[1:-1].min(axis=1), hds[-1, 1]],
+                                source="reference", tol=_TOL * 0.01,
+                                contact="left_toe,right_heel"))  # fmt: skip
     heights = site_heights(problem.biped, ss.qpos, ("right_heel", "right_toe")).min(axis=1)
     res.append(checks.clearance(ss.t[1:-1], heights[1:-1], source="reference",
                                 contact="right_heel,right_toe"))  # fmt: skip

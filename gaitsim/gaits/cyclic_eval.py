@@ -80,6 +80,8 @@ class StepProblem:
         knee_min: minimum knee flexion of the closed legs (the rear leg in double support, both
             legs at the end of the step), rad: keeps the two-link closures regular and on the
             knee-forward branch (a modelling choice; the paper is silent).
+        d_max: upper bound of the step length d, m (ours, not the paper's: 1.0 m keeps the
+            search box bounded; a sweep lifts it to show whether an optimum depends on it).
     """
 
     biped: Biped
@@ -94,6 +96,7 @@ class StepProblem:
     clearance_margin: float = 0.002
     zmp_margin: float = 0.002
     dense_clearance: bool = True
+    d_max: float = 1.0
 
     @property
     def arms(self) -> str:
@@ -552,9 +555,11 @@ def evaluate(problem: StepProblem, x: np.ndarray, *, refine: int = 1) -> Evaluat
     mujoco.mj_comPos(biped.model, data)
     vz = dynamics.contact_velocity(biped, data, ("right_heel", "right_toe"))[:, 1]
     groups["takeoff"] = vz / 0.1
-    # feet above the floor: double support front toe and rear heel; swing foot in single support
+    # feet above the floor: double support front toe and rear heel (interior nodes), and the
+    # rear heel at the end of the double support too (the front toe lands there; the rear heel
+    # must not: unchecked, optima at 0.4-0.5 m/s put it 30 um under the floor at take-off)
     heights_ds = site_heights(biped, ds.qpos, ("left_toe", "right_heel"))
-    groups["ds_clearance"] = heights_ds[1:-1].ravel() / 0.01
+    groups["ds_clearance"] = np.r_[heights_ds[1:-1].ravel(), heights_ds[-1, 1]] / 0.01
     # swing heel and toe on the dense grid (interior samples; the heel lands at T), with a
     # small margin except over the first tenth of the phase (the foot has just taken off) and,
     # for the heel, the last tenth (it comes down to land)

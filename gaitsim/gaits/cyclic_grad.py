@@ -610,7 +610,8 @@ def _evaluate(key: _Key, prm, x):
     vz = [s[1][0, 1] for s in _sites(st, prm, qe, va, va * 0, ("right_heel", "right_toe"))]
     g["takeoff"] = xp.stack(vz) / 0.1
     hd = _sites(st, prm, ds[0], ds[1], ds[2], ("left_toe", "right_heel"))
-    g["ds_clearance"] = xp.stack([s[0][:, 1] for s in hd], 1)[1:-1].ravel() / 0.01
+    heights_ds = xp.stack([s[0][:, 1] for s in hd], 1)
+    g["ds_clearance"] = xp.concatenate([heights_ds[1:-1].ravel(), heights_ds[-1, 1:]]) / 0.01
     if key.dense:
         t = info["T_ss"] * np.linspace(0.0, 1.0, 20 * key.n_ss + 1)
         chain, rates, accs, hip = _ss_legs(geo, info["s0"], info["end"], t, info["T_ss"])
