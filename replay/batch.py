@@ -140,6 +140,7 @@ def replay_batch(
     nthread: int = 0,
     chunk: int = 512,
     control_every: int = 1,
+    controller: str = "computed-torque",
 ) -> BatchResult:
     """Replays one perturbed copy of ``trajectory`` per perturbation, all in one batch.
 
@@ -156,6 +157,7 @@ def replay_batch(
         chunk: copies per `mujoco.batch.Batch`; more copies run as consecutive batches of this
             size. The results do not depend on it; the speed does.
         control_every: control decimation (`replay.ReplayOptions.control_every`).
+        controller: the controller of every copy (`replay.ReplayOptions.controller`).
 
     Returns:
         The `BatchResult`.
@@ -170,6 +172,7 @@ def replay_batch(
         clock=clock,
         gains=gains or default_gains(),
         control_every=control_every,
+        controller=controller,
     )
     perts = [Perturbation() if p is None else p for p in perturbations]
     n = len(perts)
@@ -188,6 +191,7 @@ def replay_batch(
                 nthread=nthread,
                 chunk=chunk,
                 control_every=control_every,
+                controller=controller,
             )
             for lo in range(0, n, chunk)
         ]
