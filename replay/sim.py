@@ -202,8 +202,17 @@ class ReplayResult:
             )
         return out
 
-    def report(self) -> dict[str, Any]:
-        """Returns the machine-readable report (JSON data, deterministic for identical inputs)."""
+    def verdict(self, push_margin: Any = None) -> Any:
+        """The `replay.verdict.Verdict` of the run (with a `replay.push_margin.PushMargin`)."""
+        from replay.verdict import verdict_of
+
+        return verdict_of(self, push_margin)
+
+    def report(self, push_margin: Any = None) -> dict[str, Any]:
+        """Returns the machine-readable report (JSON data, deterministic for identical inputs).
+
+        Its ``verdict`` is `verdict` (with ``push_margin`` when one was measured).
+        """
         err = self.tracking_error()
         return jsonio.to_jsonable(
             {
@@ -242,6 +251,7 @@ class ReplayResult:
                 "clipped_steps": self.clipped_steps,
                 "sim_time": float(self.t[-1]) if self.t.size else 0.0,
                 "samples": int(self.t.size),
+                "verdict": self.verdict(push_margin).to_json(),
             }
         )
 
