@@ -17,6 +17,7 @@ from gaitsim.app import cli, sweep
 from gaitsim.gaits import cyclic
 from gaitsim.pendulum import resonant_springs
 from gaitsim.trajectory import GaitTrajectory
+from replay import verdict
 
 
 @pytest.fixture
@@ -111,6 +112,10 @@ def test_sweep_cyclic_rows_hold_cost_and_replay_verdict_and_resume_recomputes_no
         assert r["status"] == "ok" and float(r["C_Gamma"]) > 0
         assert r["replay_passed"] in ("True", "False") and r["replay_steps_completed"] != ""
         assert r["replay_ff_passed"] in ("True", "False")  # the feedforward controller's verdict
+        for pre in ("replay", "replay_ff"):  # the cause class of the verdict (issue 16)
+            assert (r[f"{pre}_cause"] == "") == (r[f"{pre}_passed"] == "True")
+            assert r[f"{pre}_cause"] in ("", *verdict.CAUSES)
+            assert f"({r['replay_cause']})" in text or r["replay_passed"] == "True"
         assert r["fine_check_passed"] in ("True", "False")
     assert len(solve_calls) == 2
     store = sorted((tmp_path / "c.csv.points").glob("*.json"))

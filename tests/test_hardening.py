@@ -337,7 +337,8 @@ def test_quiet_keeps_only_the_verdict(small_gait, tmp_path, capsys):
     assert "worst:" in loud and "source" in loud  # the table and its legend
     lines = [line for line in quiet.splitlines() if line.strip()]
     assert lines and ("PASSED" in lines[0] or "FAILED" in lines[0])
-    assert all(line.startswith("failed:") for line in lines[1:])
+    assert all(line.startswith(("failed:", "verdict:")) for line in lines[1:])
+    assert lines[-1].startswith("verdict:")
 
 
 def test_every_option_has_help_and_demo_help_is_not_empty(capsys):

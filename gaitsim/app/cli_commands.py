@@ -158,6 +158,14 @@ def _print_run(run, steps: int, out, *, slowmo: float = 1.0, trajectory=None) ->
             + ", ".join(dict.fromkeys(report["failed"]))
             + (f"; {result.failure}" if result.failure else ""),
         )
+    progress.verdict(out, report["verdict"]["line"])
+    if run.push_margin is not None:
+        pm = run.push_margin
+        print(
+            f"push margin: {pm.copies} pushed replays in {pm.rounds} batches,"
+            f" {run.seconds['push_margin']:.1f} s",
+            file=out,
+        )
     print(f"wrote {run.report_path}", file=out)
     if run.rrd is not None:
         print(
@@ -203,6 +211,7 @@ def _cmd_validate(args: argparse.Namespace, out) -> int:
         video=video,
         slowmo=args.slowmo,
         log=out,
+        push_margin=args.push_margin,
     )
     if args.json:
         from gaitsim import jsonio
@@ -523,6 +532,13 @@ def _validate_parser(sub: argparse._SubParsersAction) -> None:
         "--json",
         action="store_true",
         help="print the report JSON to stdout instead of the check table",
+    )
+    p.add_argument(
+        "--push-margin",
+        action="store_true",
+        help="also measure the largest horizontal trunk push (N*s, forward and backward, at mid"
+        " single support of step 1) the gait survives, by batched pushed replays"
+        " (verdict.push_margin_Ns of report.json; --reset ideal only)",
     )
     p.set_defaults(func=_cmd_validate)
 

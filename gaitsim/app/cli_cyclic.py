@@ -208,7 +208,10 @@ def _verdict(r: Mapping[str, Any], prefix: str, steps: int) -> str:
     done = r[f"{prefix}_steps_completed"]
     if r[f"{prefix}_passed"]:
         return f"PASSED {done}/{steps}"
-    return f"FAILED {done}/{steps}: {r[f'{prefix}_failure']}"
+    cause = r.get(f"{prefix}_cause")  # rows of sweeps before the verdict have none
+    return (
+        f"FAILED {done}/{steps}" + (f" ({cause})" if cause else "") + f": {r[f'{prefix}_failure']}"
+    )
 
 
 def _yes(flag: Any) -> str:

@@ -47,7 +47,8 @@ class ValidationRun:
         rrd: the Rerun recording written, or None.
         video: the video written, or None.
         frames: frames of the video (0 without one).
-        seconds: wall time of each part, s (``replay``, ``rrd``, ``video``).
+        seconds: wall time of each part, s (``replay``, ``push_margin``, ``rrd``, ``video``).
+        push_margin: the `replay.push_margin.PushMargin` measured, or None.
     """
 
     result: Any
@@ -57,6 +58,12 @@ class ValidationRun:
     video: Path | None
     frames: int
     seconds: dict
+    push_margin: Any = None
+
+    @property
+    def verdict(self) -> Any:
+        """The `replay.verdict.Verdict` (its JSON is the report's ``verdict``)."""
+        return self.result.verdict(self.push_margin)
 
     @property
     def passed(self) -> bool:
@@ -103,6 +110,7 @@ def validate(
     slowmo: float = 1.0,
     log: IO[str] | None = None,
     extra: dict[str, Any] | None = None,
+    push_margin: bool = False,
 ) -> ValidationRun:
     """Replays a gait, checks it, and writes the report, the recording and the video as one set.
 
@@ -122,6 +130,9 @@ def validate(
         slowmo: the video plays this many times slower than real time (`gaitsim.limits`).
         log: stream for progress lines, or None.
         extra: more files of the set, name inside ``out_dir`` -> writer(path) (the demo's gait).
+        push_margin: also measure the largest trunk push the gait survives
+            (`replay.push_margin.push_margin`, batched replays under the same options) into
+            the report's ``verdict.push_margin_Ns``.
 
     Returns:
         The `ValidationRun`.
@@ -133,6 +144,10 @@ def validate(
     limits.check("slowmo", slowmo, field="slowmo")
     options = options or replay.ReplayOptions()
     limits.check("steps", options.steps, field="steps")
+    if push_margin and options.reset != "ideal":  # refused before the replay, not after
+        raise GaitsimError(
+            "--push-margin runs batched replays, which reset 'ideal' only: drop --reset pulse"
+        )
     check_validate_outputs(out_dir, rrd=rrd, video=video)
     out_dir = Path(out_dir)
     rrd_path = None if rrd is None else out_dir / rrd
@@ -141,7 +156,14 @@ def validate(
     with progress.working(f"replaying {options.steps} steps in MuJoCo"):
         result = replay.replay(trajectory, options=options)
     seconds = {"replay": time.perf_counter() - t0}
-    report = result.report()
+    margin = None
+    if push_margin:
+        from replay.push_margin import push_margin as measure
+
+        with progress.working("measuring the push margin (batched pushed replays)"):
+            margin = measure(trajectory, options)
+        seconds["push_margin"] = margin.wall_time
+    report = result.report(margin)
     report["wall_time"] = None  # kept out so identical inputs give identical files
     frames = 0
     with output_set.OutputSet(out_dir) as outset:
@@ -161,7 +183,7 @@ def validate(
             mp4_path = None
         elif mp4_path is not None:
             frames, seconds["video"] = _render(result, outset.path(mp4_path), slowmo, rrd_path)
-    return ValidationRun(result, report, report_path, rrd_path, mp4_path, frames, seconds)
+    return ValidationRun(result, report, report_path, rrd_path, mp4_path, frames, seconds, margin)
 
 
 def _render(result: Any, path: Path, slowmo: float, rrd: Path | None) -> tuple[int, float]:
@@ -296,14 +318,19 @@ def replay_verdict(
 ) -> dict[str, Any]:
     """Physics verdict of ``replay(trajectory, steps=steps)`` as sweep-row fields.
 
-    Returns ``{PREFIX_passed, PREFIX_steps_completed, PREFIX_failure}`` (None, None, "" when
-    ``steps`` is 0).
+    Returns ``{PREFIX_passed, PREFIX_steps_completed, PREFIX_failure, PREFIX_cause,
+    PREFIX_first_failing}`` (None, None, "", "", "" when ``steps`` is 0): the cause is the class
+    of `replay.verdict.CAUSES` ("" when the replay passed; ``reference`` when the gait itself
+    is inconsistent; ``other`` when the replay refused the trajectory), the first failing
+    quantity as one line.
     """
     if steps <= 0:
         return {
             f"{prefix}_passed": None,
             f"{prefix}_steps_completed": None,
             f"{prefix}_failure": "",
+            f"{prefix}_cause": "",
+            f"{prefix}_first_failing": "",
         }
     from replay.sim import replay
 
@@ -315,15 +342,20 @@ def replay_verdict(
             f"{prefix}_passed": False,
             f"{prefix}_steps_completed": 0,
             f"{prefix}_failure": first[:160],
+            f"{prefix}_cause": "other",
+            f"{prefix}_first_failing": "",
         }
     failure = res.failure
     if not res.passed and not failure:
         names = dict.fromkeys(f"{c.source}:{c.name}" for c in res.failed_checks())
         failure = "failed " + ",".join(names)
+    cause = res.verdict().cause
     return {
         f"{prefix}_passed": bool(res.passed),
         f"{prefix}_steps_completed": int(res.steps_completed),
         f"{prefix}_failure": failure[:160],
+        f"{prefix}_cause": "" if cause is None else cause.kind,
+        f"{prefix}_first_failing": "" if cause is None else cause.first.text()[:160],
     }
 
 
