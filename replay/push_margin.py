@@ -146,6 +146,7 @@ def push_margin(
     abs_tol: float = 0.5,
     split: int = 3,
     nthread: int = 0,
+    unpushed: bool | None = None,
 ) -> PushMargin:
     """The largest trunk push (N*s) forward and backward that the gait survives.
 
@@ -162,6 +163,9 @@ def push_margin(
         abs_tol: absolute resolution, N*s (see ``rel_tol``).
         split: pushes per direction in each refinement round (>= 1; 1 is a bisection).
         nthread: threads of the batch (0: all cores).
+        unpushed: whether the unpushed replay under ``options`` survived, when the caller
+            knows it (a `replay.replay` run is bit-identical to the unpushed copy); False
+            returns the undefined margin without running any copy.
 
     Raises:
         TrajectoryError: a ``pulse`` reset, a push step outside the run, or a bad ladder.
@@ -182,8 +186,11 @@ def push_margin(
     if push_phase is None:
         push_phase = mid_single_support(trajectory)
     run = (options, push_step, push_phase, nthread)
-    ok = _survived(trajectory, [0.0, *ladder, *(-p for p in ladder)], *run)
-    copies, rounds = 1 + 2 * len(ladder), 1
+    if unpushed is False:
+        ok, copies, rounds = [False], 0, 0
+    else:
+        ok = _survived(trajectory, [0.0, *ladder, *(-p for p in ladder)], *run)
+        copies, rounds = 1 + 2 * len(ladder), 1
     n = len(ladder)
     brackets = None
     if ok[0]:

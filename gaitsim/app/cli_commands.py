@@ -159,7 +159,7 @@ def _print_run(run, steps: int, out, *, slowmo: float = 1.0, trajectory=None) ->
             + (f"; {result.failure}" if result.failure else ""),
         )
     progress.verdict(out, report["verdict"]["line"])
-    if run.push_margin is not None:
+    if run.push_margin is not None and run.push_margin.copies:
         pm = run.push_margin
         print(
             f"push margin: {pm.copies} pushed replays in {pm.rounds} batches,"

@@ -161,7 +161,8 @@ def validate(
         from replay.push_margin import push_margin as measure
 
         with progress.working("measuring the push margin (batched pushed replays)"):
-            margin = measure(trajectory, options)
+            survived = not result.fell and result.steps_completed == options.steps
+            margin = measure(trajectory, options, unpushed=survived)
         seconds["push_margin"] = margin.wall_time
     report = result.report(margin)
     report["wall_time"] = None  # kept out so identical inputs give identical files
