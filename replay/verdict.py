@@ -286,7 +286,7 @@ class Verdict:
         if sc is None:
             key = [self.margins[n] for n in _KEY_MARGINS if n in self.margins]
             tail = ", ".join(
-                f"{q.check} {q.margin:.3g}" + (f" {q.unit}" if q.unit else "")
+                f"{q.check} {q.margin + 0.0:.3g}" + (f" {q.unit}" if q.unit else "")
                 + (f" (tol {q.tolerance:.2g})" if q.margin < 0 else "")
                 for q in key
             )  # fmt: skip

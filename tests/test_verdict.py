@@ -171,6 +171,34 @@ def test_a_kaddar9_start_point_fails_the_reference(kaddar9_start):
     assert pipelines.replay_verdict(kaddar9_start, 0)["replay_cause"] == ""
 
 
+def test_an_optimised_kaddar9_gait_failing_in_simulation_names_its_first_failing_check():
+    """kaddar9, bound arms, 0.6 m/s (seconds to optimise): consistent, yet it fails in MuJoCo."""
+    from gaitsim.app import sweep
+
+    gait, _ = sweep.solve_cyclic("bound", 0.6, maxiter=200, starts=1)
+    traj = gait.trajectory()
+    res = replay.replay(traj, steps=4)
+    v = res.verdict()
+    sim = [c for c in res.checks if c.source == "simulation"]
+    first = verdict_mod.first_failing(sim)
+    assert not v.simulation_passed and first is not None  # measured: a missed take-off
+    assert v.simulation_cause.kind in (verdict_mod.classify(first, res.failure), "torque_limit")
+    assert (
+        v.simulation_cause.first.check == first.name and v.simulation_cause.first.step == first.step
+    )
+    assert v.simulation_cause.ended == res.failure
+    if v.reference_passed:  # the optimiser's gait holds under rigid contact
+        assert v.cause is v.simulation_cause
+        assert v.line().startswith("verdict: the gait is consistent; the simulation failed under")
+        assert f": {v.cause.kind} (first failing: simulation:{first.name}" in v.line()
+    else:
+        assert v.cause.kind == "reference"
+    if res.fell:  # no push margin for a gait that does not survive unpushed
+        pm = push_margin(traj, replay.ReplayOptions(steps=4), unpushed=False)
+        assert pm.forward is None and pm.backward is None and pm.copies == 0
+        assert "none (the unpushed replay does not survive)" in res.verdict(pm).line()
+
+
 @pytest.fixture(scope="module")
 def margin(ballistic_gait):
     opts = replay.ReplayOptions(steps=4)
