@@ -415,3 +415,43 @@ def test_committed_study_matches_the_model_card():
         a_opt, _, where = arm_swing.optimal_amplitude(curve)
         assert where == "interior"
         assert f"{a_opt:.1f}°" in card, (s, a_opt)
+
+
+def test_compiled_right_hand_side_matches_the_python_one(biped):
+    """stance_kernel.accel makes StanceDynamics.accel's MuJoCo calls: equal to rounding."""
+    from gaitsim.gaits import stance_kernel
+
+    dyn = ballistic.StanceDynamics(biped, "left_tip")
+    ctx = stance_kernel.Context(dyn.model, dyn.data, dyn.site, dyn.generalized_ctrl)
+    qacc, lam = np.empty(biped.nv), np.empty(2)
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        y = np.r_[rng.normal(scale=0.3, size=7), rng.normal(scale=2.0, size=7)]
+        ref_qacc, ref_lam = (v.copy() for v in dyn.accel(y[:7], y[7:]))
+        stance_kernel.accel(*ctx.args, y, qacc, lam)
+        assert np.allclose(qacc, ref_qacc, rtol=1e-12, atol=1e-10)
+        assert np.allclose(lam, ref_lam, rtol=1e-12, atol=1e-10)
+
+
+def test_compiled_dop853_is_scipys_step_for_step(biped, step):
+    """The shooting residuals' integrator: scipy's DOP853 steps, the same end to rounding."""
+    import scipy.integrate
+
+    from gaitsim.gaits import stance_kernel
+
+    dyn = ballistic.StanceDynamics(biped, "left_tip")
+    y0 = np.r_[step.qpos[0, 2:], step.qvel0[2:]]
+    for rtol, t1 in ((1e-9, T / 8), (1e-12, T / 8), (1e-12, T)):
+        ref = scipy.integrate.solve_ivp(
+            lambda t, y: np.r_[y[7:], dyn.accel(y[:7], y[7:])[0][2:]],
+            (0.0, t1),
+            y0,
+            method="DOP853",
+            rtol=rtol,
+            atol=1e-12,
+        )
+        ctx = stance_kernel.Context(dyn.model, dyn.data, dyn.site, dyn.generalized_ctrl)
+        end, nfev, ok = stance_kernel.dop853(*ctx.args, y0, 0.0, t1, rtol, 1e-12)
+        assert ok and nfev == ref.nfev
+        # over the whole step rounding grows ~1e6-fold (a 1e-15 change of y0 moves the end ~4e-9)
+        assert np.max(np.abs(end - ref.y[:, -1])) < (1e-12 if t1 < T else 1e-7)

@@ -38,6 +38,7 @@ import threadpoolctl
 
 from gaitsim import dynamics, impulsive
 from gaitsim.errors import GaitsimError, ModelError
+from gaitsim.gaits import stance_kernel
 from gaitsim.models import Biped
 
 __all__ = [
@@ -131,6 +132,11 @@ class StanceDynamics:
         self._stack = np.zeros((3, biped.nv))
         self._minv = np.zeros((3, biped.nv))
         self._springs = bool(np.any(self.model.jnt_stiffness))
+        self._kernel = stance_kernel.Context(
+            self.model, self.data, self.site, self.generalized_ctrl
+        )
+        self._qacc = np.zeros(biped.nv)
+        self._lam = np.zeros(2)
         self.nfev = 0
 
     def _position(self, th: np.ndarray) -> np.ndarray:
@@ -178,11 +184,17 @@ class StanceDynamics:
         return self._minv[2] + lam @ self._minv[:2], lam
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        """First-order reduced dynamics, y = (th, thd) (14,)."""
+        """First-order reduced dynamics, y = (th, thd) (14,): `accel` compiled.
+
+        `gaitsim.gaits.stance_kernel.accel` makes the same MuJoCo calls as `accel` (equal to
+        rounding, ~1e-13 in qacc; a test compares).
+        """
         n = y.size // 2
         out = np.empty_like(y)
         out[:n] = y[n:]
-        out[n:] = self.accel(y[:n], y[n:])[0][2:]
+        stance_kernel.accel(*self._kernel.args, y, self._qacc, self._lam)
+        self.nfev += 1
+        out[n:] = self._qacc[2:]
         return out
 
     def rk4(self, y: np.ndarray, t0: float, t1: float, steps: int) -> np.ndarray:
@@ -191,14 +203,20 @@ class StanceDynamics:
         A fixed step sequence makes the flow a smooth map of ``y``, so its finite differences
         carry no step-size-control noise (the segment Jacobians of the shooting Newton).
         """
-        h = (t1 - t0) / steps
-        for _ in range(steps):
-            k1 = self.rhs(0.0, y)
-            k2 = self.rhs(0.0, y + h / 2 * k1)
-            k3 = self.rhs(0.0, y + h / 2 * k2)
-            k4 = self.rhs(0.0, y + h * k3)
-            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return y
+        self.nfev += 4 * steps
+        return stance_kernel.rk4(
+            *self._kernel.args, np.asarray(y, float), float(t0), float(t1), int(steps)
+        )
+
+    def flow_end(self, y: np.ndarray, t0: float, t1: float, *, rtol: float = _RTOL) -> np.ndarray:
+        """The state at ``t1``: `flow` (scipy's DOP853) step for step in compiled code."""
+        end, nfev, ok = stance_kernel.dop853(
+            *self._kernel.args, np.asarray(y, float), float(t0), float(t1), rtol, _ATOL
+        )
+        self.nfev += nfev
+        if not ok:
+            raise BallisticError("integration failed: required step size is less than spacing")
+        return end
 
     def flow(
         self, y: np.ndarray, t0: float, t1: float, *, rtol: float = _RTOL, dense: bool = False
@@ -417,7 +435,7 @@ def _solve_ballistic(
         ys = states(x)
         out, ends = [], []
         for k in range(segments):
-            end = dyn.flow(ys[k], nodes[k], nodes[k + 1], rtol=rtol).y[:, -1]
+            end = dyn.flow_end(ys[k], nodes[k], nodes[k + 1], rtol=rtol)
             ends.append(end)
             out.append(end - ys[k + 1] if k < segments - 1 else end[:n] - th_t)
         return np.concatenate(out), ends
