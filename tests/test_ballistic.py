@@ -434,7 +434,7 @@ def test_compiled_right_hand_side_matches_the_python_one(biped):
 
 
 def test_compiled_dop853_is_scipys_step_for_step(biped, step):
-    """The shooting residuals' integrator: scipy's DOP853 steps, the same end to rounding."""
+    """The BVP's integrator: scipy's DOP853 steps and dense output, equal to rounding."""
     import scipy.integrate
 
     from gaitsim.gaits import stance_kernel
@@ -449,9 +449,18 @@ def test_compiled_dop853_is_scipys_step_for_step(biped, step):
             method="DOP853",
             rtol=rtol,
             atol=1e-12,
+            dense_output=True,
         )
         ctx = stance_kernel.Context(dyn.model, dyn.data, dyn.site, dyn.generalized_ctrl)
-        end, nfev, ok = stance_kernel.dop853(*ctx.args, y0, 0.0, t1, rtol, 1e-12)
-        assert ok and nfev == ref.nfev
+        samples = np.linspace(0.0, t1, 41)
+        out = np.empty((samples.size, 14))
+        end, nfev, ok = stance_kernel.dop853(*ctx.args, y0, 0.0, t1, rtol, 1e-12, samples, out)
+        steps = ref.t.size - 1
+        plain = stance_kernel.dop853(*ctx.args, y0, 0.0, t1, rtol, 1e-12, samples[:0], out[:0])
+        assert ok and plain[1] == ref.nfev - 3 * steps  # scipy's steps (its dense stages: 3 each)
+        assert np.array_equal(plain[0], end)  # the samples do not change the steps
         # over the whole step rounding grows ~1e6-fold (a 1e-15 change of y0 moves the end ~4e-9)
-        assert np.max(np.abs(end - ref.y[:, -1])) < (1e-12 if t1 < T else 1e-7)
+        tol = 1e-12 if t1 < T else 1e-7
+        assert np.max(np.abs(end - ref.y[:, -1])) < tol
+        assert np.max(np.abs(out - ref.sol(samples).T)) < tol
+        assert np.array_equal(out[0], y0)

@@ -6,7 +6,10 @@ arms at q6 = a, q7 = -a) to the mirrored configuration X(T) in time T. The bound
 problem is solved in the 7 angles of the biped (the hip position follows from the fixed tip):
 multiple shooting (8 segments) from a shaped initial guess or a neighbouring solution, Newton
 with Broyden updates on MuJoCo's constrained dynamics (DOP853, rtol 1e-9 then 1e-12), then a
-single-shooting polish drives the endpoint residual of one integration below 1e-8.
+single-shooting polish drives the endpoint residual of one integration below 1e-8. The
+integrations run compiled (`gaitsim.gaits.stance_kernel`: the right-hand side on MuJoCo's C
+functions, scipy's DOP853 step for step); `StanceDynamics.accel` and `StanceDynamics.flow` are
+the Python references they are tested against.
 
 The problem is symmetric under reflection x -> -x combined with time reversal, so solutions come
 in three kinds (branches):
@@ -58,6 +61,7 @@ _RTOL_COARSE = 1e-9  # Newton residuals until the defects fall below _SWITCH
 _SWITCH = 1e-8  # rad, rad/s
 _FD_STEP = 1e-6  # rad/s
 _SAMPLE_DT = 1e-3  # s, dense output sampling
+_NO_SAMPLES = np.zeros(0)
 
 
 class BallisticError(GaitsimError):
@@ -208,20 +212,44 @@ class StanceDynamics:
             *self._kernel.args, np.asarray(y, float), float(t0), float(t1), int(steps)
         )
 
-    def flow_end(self, y: np.ndarray, t0: float, t1: float, *, rtol: float = _RTOL) -> np.ndarray:
-        """The state at ``t1``: `flow` (scipy's DOP853) step for step in compiled code."""
+    def flow_end(
+        self,
+        y: np.ndarray,
+        t0: float,
+        t1: float,
+        *,
+        rtol: float = _RTOL,
+        samples: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(state at t1, states at samples (len(samples), 14))``: `flow` in compiled code.
+
+        scipy's DOP853 step for step (`gaitsim.gaits.stance_kernel.dop853`), the samples from
+        its dense output; equal to `flow` to rounding.
+        """
+        samples = _NO_SAMPLES if samples is None else np.asarray(samples, float)
+        out = np.empty((samples.size, np.size(y)))
         end, nfev, ok = stance_kernel.dop853(
-            *self._kernel.args, np.asarray(y, float), float(t0), float(t1), rtol, _ATOL
+            *self._kernel.args,
+            np.asarray(y, float),
+            float(t0),
+            float(t1),
+            rtol,
+            _ATOL,
+            samples,
+            out,
         )
         self.nfev += nfev
         if not ok:
             raise BallisticError("integration failed: required step size is less than spacing")
-        return end
+        return end, out
 
     def flow(
         self, y: np.ndarray, t0: float, t1: float, *, rtol: float = _RTOL, dense: bool = False
     ):
-        """Integrates the reduced dynamics from ``y`` at ``t0`` to ``t1`` with DOP853."""
+        """Integrates the reduced dynamics from ``y`` at ``t0`` to ``t1`` with scipy's DOP853.
+
+        The reference of `flow_end`, which the BVP uses.
+        """
         sol = scipy.integrate.solve_ivp(
             self.rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=_ATOL, dense_output=dense
         )
@@ -435,7 +463,7 @@ def _solve_ballistic(
         ys = states(x)
         out, ends = [], []
         for k in range(segments):
-            end = dyn.flow_end(ys[k], nodes[k], nodes[k + 1], rtol=rtol)
+            end = dyn.flow_end(ys[k], nodes[k], nodes[k + 1], rtol=rtol)[0]
             ends.append(end)
             out.append(end - ys[k + 1] if k < segments - 1 else end[:n] - th_t)
         return np.concatenate(out), ends
@@ -501,8 +529,7 @@ def _solve_ballistic(
     defect = float(np.max(np.abs(r)))
     # single-shooting polish of the initial velocity with the chained segment sensitivities
     w = x[:n].copy()
-    motion = dyn.flow(np.r_[th0, w], 0.0, T, dense=True)
-    err = motion.y[:n, -1] - th_t
+    err = dyn.flow_end(np.r_[th0, w], 0.0, T)[0][:n] - th_t
     endpoint = float(np.max(np.abs(err)))
     polish = [endpoint]
     # the Broyden-updated Jacobian first; a fresh finite-difference one only if that stalls
@@ -518,15 +545,14 @@ def _solve_ballistic(
             sens, fresh = _chain_sensitivity(jacobian(x), n, segments), True
             jac_fresh += 1
         trial = w - np.linalg.solve(sens, err)
-        trial_motion = dyn.flow(np.r_[th0, trial], 0.0, T, dense=True)
-        err_trial = trial_motion.y[:n, -1] - th_t
+        err_trial = dyn.flow_end(np.r_[th0, trial], 0.0, T)[0][:n] - th_t
         e_trial = float(np.max(np.abs(err_trial)))
         if e_trial >= endpoint:
             if fresh:
                 break
             polish.append(endpoint)  # stalled: retry once with a fresh Jacobian
             continue
-        w, err, endpoint, motion = trial, err_trial, e_trial, trial_motion
+        w, err, endpoint = trial, err_trial, e_trial
         polish.append(endpoint)
     x[:n] = w
     report: dict = {
@@ -550,27 +576,8 @@ def _solve_ballistic(
     # dense samples: the single integration from X-dot^a whose endpoint error is `residual`
     count = int(round(T / _SAMPLE_DT))
     t = np.linspace(0.0, T, count + 1)
-    y = motion.sol(t)
-    qpos = np.empty((t.size, biped.nq))
-    qvel = np.empty((t.size, biped.nv))
-    qacc = np.empty((t.size, biped.nv))
-    force = np.empty((t.size, 2))
-    height = np.empty(t.size)
-    energy = np.empty(t.size)
-    com = np.empty((t.size, 2))
-    m, d = biped.model, dyn.data
-    root = m.body("trunk").id
-    swing_id = m.site(swing_site).id
-    for i in range(t.size):
-        qacc[i], force[i] = dyn.accel(y[:n, i], y[n:, i])
-        qpos[i], qvel[i] = dyn.full_state(y[:n, i], y[n:, i])
-        height[i] = d.site_xpos[swing_id][2] - d.site_xpos[dyn.site][2]
-        d.qpos[:], d.qvel[:] = qpos[i], qvel[i]
-        mujoco.mj_forward(m, d)
-        mujoco.mj_energyPos(m, d)
-        mujoco.mj_energyVel(m, d)
-        energy[i] = d.energy[0] + d.energy[1]
-        com[i] = d.subtree_com[root][[0, 2]]
+    y = dyn.flow_end(np.r_[th0, w], 0.0, T, samples=t)[1]
+    qpos, qvel, qacc, force, height, energy, com = _samples(biped, dyn, y, swing_site)
     chosen = classify_branch(biped, qpos[count // 2], qvel[0], qvel[-1], stance=stance)
     report.update(nfev=dyn.nfev, wall_time=time.perf_counter() - t_start, branch_found=chosen)
     if chosen != branch:
@@ -604,6 +611,42 @@ def _solve_ballistic(
         admissible=bool(min_fz > 0 and min_clear > 0),
         report=report,
     )
+
+
+def _samples(biped: Biped, dyn: StanceDynamics, y: np.ndarray, swing_site: str) -> tuple:
+    """``qpos, qvel, qacc, force, height, energy, com`` at the reduced states ``y`` (N, 14)."""
+    n = y.shape[1] // 2
+    size = y.shape[0]
+    qpos = np.empty((size, biped.nq))
+    qvel = np.empty((size, biped.nv))
+    qacc = np.empty((size, biped.nv))
+    force = np.empty((size, 2))
+    height = np.empty(size)
+    energy = np.empty(size)
+    com = np.empty((size, 2))
+    m, d = biped.model, dyn.data
+    root = m.body("trunk").id
+    swing_id = m.site(swing_site).id
+    args = dyn._kernel.args
+    d_qpos, d_qvel, xpos, energies, subtree = d.qpos, d.qvel, d.site_xpos, d.energy, d.subtree_com
+    for i in range(size):
+        # the kernel leaves the tip-at-rest velocity in qvel and the kinematics at qpos[:2] = 0
+        stance_kernel.accel(*args, y[i], qacc[i], force[i])
+        tip = xpos[dyn.site]
+        height[i] = xpos[swing_id][2] - tip[2]
+        qpos[i, :2] = -tip[0], -tip[2]
+        qpos[i, 2:] = y[i, :n]
+        qvel[i] = d_qvel
+        d_qpos[:] = qpos[i]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_crb(m, d)  # what mj_energyPos and mj_energyVel read (no tendons, no flex)
+        mujoco.mj_energyPos(m, d)
+        mujoco.mj_energyVel(m, d)
+        energy[i] = energies[0] + energies[1]
+        com[i] = subtree[root][[0, 2]]
+    dyn.nfev += size
+    return qpos, qvel, qacc, force, height, energy, com
 
 
 def pulse_work(

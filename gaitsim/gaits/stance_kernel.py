@@ -56,6 +56,9 @@ _B = np.ascontiguousarray(_dop.B, dtype=float)
 _C = np.ascontiguousarray(_dop.C[:_N_STAGES], dtype=float)
 _E3 = np.ascontiguousarray(_dop.E3, dtype=float)
 _E5 = np.ascontiguousarray(_dop.E5, dtype=float)
+_A_EXTRA = np.ascontiguousarray(_dop.A[_N_STAGES + 1 :], dtype=float)  # dense output stages
+_C_EXTRA = np.ascontiguousarray(_dop.C[_N_STAGES + 1 :], dtype=float)
+_D = np.ascontiguousarray(_dop.D, dtype=float)
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0  # scipy's RungeKutta constants
 _ERROR_EXPONENT = -1.0 / 8.0  # DOP853: error estimator of order 7
 
@@ -193,17 +196,55 @@ def _norm(x):
 
 
 @numba.njit(cache=True)
-def dop853(ints, qpos, qvel, sxpos, passive, ctrl, work, y0, t0, t1, rtol, atol):
+def _dense(ints, qpos, qvel, sxpos, passive, ctrl, work, K, F, y_old, y_new, t_old, h):
+    """The extra stages and the interpolant ``F`` of one accepted step (scipy's order)."""
+    qacc = np.empty(qpos.size)
+    lam = np.empty(2)
+    size = y_old.size
+    first = _A.shape[0] + 1
+    ytmp = np.empty(size)
+    for e in range(_A_EXTRA.shape[0]):
+        s = first + e
+        for i in range(size):
+            acc = 0.0
+            for j in range(s):
+                acc += K[j, i] * _A_EXTRA[e, j]
+            ytmp[i] = y_old[i] + acc * h
+        _rhs(ints, qpos, qvel, sxpos, passive, ctrl, work, ytmp, K[s], qacc, lam)
+    for i in range(size):
+        dy = y_new[i] - y_old[i]
+        F[0, i] = dy
+        F[1, i] = h * K[0, i] - dy
+        F[2, i] = 2 * dy - h * (K[first - 1, i] + K[0, i])
+        for r in range(_D.shape[0]):
+            acc = 0.0
+            for j in range(K.shape[0]):
+                acc += _D[r, j] * K[j, i]
+            F[3 + r, i] = h * acc
+    return _A_EXTRA.shape[0]
+
+
+@numba.njit(cache=True)
+def dop853(ints, qpos, qvel, sxpos, passive, ctrl, work, y0, t0, t1, rtol, atol, samples, out):
     """Integrates from ``y0`` at ``t0`` to ``t1`` (> t0) as scipy's DOP853 does.
 
-    Returns ``(y(t1), right-hand-side evaluations, ok)``; ``ok`` is False where the step
-    fell below scipy's minimum step (its failure).
+    ``samples`` (increasing times in [t0, t1], may be empty) are written to ``out``
+    (len(samples), size) from scipy's dense output (``Dop853DenseOutput``; a sample on a step
+    boundary from the step that ends there, as ``OdeSolution``). Returns ``(y(t1),
+    right-hand-side evaluations, ok)``; ``ok`` is False where the step fell below scipy's
+    minimum step (its failure).
     """
     size = y0.size
     qacc = np.empty(qpos.size)
     lam = np.empty(2)
     stages = _A.shape[0]
-    K = np.empty((stages + 1, size))
+    K = np.empty((stages + 1 + _A_EXTRA.shape[0], size))
+    F = np.empty((3 + _D.shape[0], size))
+    yi = np.empty(size)
+    si = 0
+    while si < samples.size and samples[si] <= t0:
+        out[si, :] = y0
+        si += 1
     ytmp = np.empty(size)
     f = np.empty(size)
     y = y0.copy()
@@ -282,6 +323,19 @@ def dop853(ints, qpos, qvel, sxpos, passive, ctrl, work, y0, t0, t1, rtol, atol)
                 break
             h_abs *= max(_MIN_FACTOR, _SAFETY * err**_ERROR_EXPONENT)
             rejected = True
+        if si < samples.size and samples[si] <= t_new:
+            nfev += _dense(ints, qpos, qvel, sxpos, passive, ctrl, work, K, F, y, y_new, t, h)
+            while si < samples.size and (samples[si] <= t_new or t_new >= t1):
+                x = (samples[si] - t) / h
+                yi[:] = 0.0
+                for i in range(F.shape[0]):
+                    yi += F[F.shape[0] - 1 - i]
+                    if i % 2 == 0:
+                        yi *= x
+                    else:
+                        yi *= 1 - x
+                out[si, :] = yi + y
+                si += 1
         t = t_new
         y = y_new
         f[:] = K[stages]
