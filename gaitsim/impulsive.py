@@ -47,6 +47,7 @@ import functools
 import time
 
 import mujoco
+import numba
 import numpy as np
 import scipy.optimize
 import scipy.stats
@@ -401,6 +402,23 @@ def search_radius(family: Family, p_feas: np.ndarray) -> float:
     return max(_RADIUS_FACTOR * scale, 2.0 * float(np.max(np.abs(p_feas))))
 
 
+@numba.njit(cache=True)
+def _phi_compiled(u, c, phi, dphi):  # pragma: no cover - compiled
+    """`_phi` element by element into ``phi``, ``dphi``: the same IEEE operations, same bits.
+
+    `_phi`'s three ``np.where`` evaluate both branches over ~20 temporaries; here one pass.
+    """
+    for i in range(u.size):
+        ui, ci = u[i], c[i]
+        if ui * ci >= 0:
+            phi[i] = abs(ui + ci) / 2.0
+            dphi[i] = np.sign(ui + ci) / 2.0
+        else:
+            dd = ui - ci
+            phi[i] = (ui * ui + ci * ci) / (2.0 * abs(dd))
+            dphi[i] = np.sign(dd) * (ui * ui - 2.0 * ui * ci - ci * ci) / (2.0 * (dd * dd))
+
+
 def _local(family: Family, p: np.ndarray, *, ftol: float = 1e-12) -> np.ndarray:
     """One local solve of the smooth epigraph form of W from ``p``.
 
@@ -411,9 +429,11 @@ def _local(family: Family, p: np.ndarray, *, ftol: float = 1e-12) -> np.ndarray:
     s_imp, o_imp, s_rate, o_rate, fixed = family.terms
     n, dim = s_imp.shape[0], p.size
 
+    phi, dphi = np.empty(n), np.empty(n)
+
     def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
-        phi, dphi = _phi(s_rate @ x[:dim] + o_rate, fixed)
-        return float(x[dim:] @ phi), np.r_[(x[dim:] * dphi) @ s_rate, phi]
+        _phi_compiled(s_rate @ x[:dim] + o_rate, fixed, phi, dphi)
+        return float(x[dim:] @ phi), np.concatenate(((x[dim:] * dphi) @ s_rate, phi))
 
     g_zero = np.zeros((family.g_p.shape[0], n))
     a = np.block([[-s_imp, np.eye(n)], [s_imp, np.eye(n)], [family.g_p, g_zero]])

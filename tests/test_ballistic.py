@@ -464,3 +464,16 @@ def test_compiled_dop853_is_scipys_step_for_step(biped, step):
         assert np.max(np.abs(end - ref.y[:, -1])) < tol
         assert np.max(np.abs(out - ref.sol(samples).T)) < tol
         assert np.array_equal(out[0], y0)
+
+
+def test_compiled_phi_gives_the_same_bits(support):
+    """The double support's local solves: `_phi_compiled` is `_phi` bit for bit (same W)."""
+    rng = np.random.default_rng(3)
+    c = np.r_[support.qvel_b, support.qvel_a][:12]
+    phi, dphi = np.empty(c.size), np.empty(c.size)
+    for k in range(2000):
+        u = rng.normal(scale=10.0 ** rng.uniform(-8, 2), size=c.size)
+        u[:: 3 + k % 4] = 0.0
+        ref_phi, ref_dphi = impulsive._phi(u, c)
+        impulsive._phi_compiled(u, c, phi, dphi)
+        assert np.array_equal(phi, ref_phi) and np.array_equal(dphi, ref_dphi)
