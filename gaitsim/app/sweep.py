@@ -94,7 +94,10 @@ def _ballistic_point(
         "endpoint_residual": step.residual,
         "residual_eqs_4_7": ds.residual,
     }
-    # continuation state for the next point: the motion at the 9 shooting nodes
+    # continuation state for the next point: the motion at the 9 shooting nodes. The Broyden
+    # Jacobian (report["jacobian"], 105 x 105) is left out of the stored state on purpose: with
+    # the compiled integrators a fresh finite-difference Jacobian costs about three residuals,
+    # and 60 warm BVPs took 7.10 s without it against 7.15 s with it (same solutions to 1e-10).
     idx = np.linspace(0, step.t.size - 1, 9).round().astype(int)
     state = {
         "t": step.t[idx].tolist(),
