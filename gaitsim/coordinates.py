@@ -47,10 +47,12 @@ class PaperCoordinates:
     Attributes:
         names: paper coordinate symbols in order, e.g. ``("x", "y", "q1", ..., "q7")``.
         targets: what each symbol measures, with ``{stance}``/``{swing}`` placeholders:
-            ``"hip_x"``, ``"hip_z"`` or a body name whose absolute angle it is.
+            ``"hip_x"``, ``"hip_z"``, a body name whose absolute angle it is, or
+            ``"joint:<name>"``: that joint's ``qpos`` (a user model's coordinates are its joints).
         joint_names: MuJoCo joint names in ``qpos`` order.
         root_pos: the trunk body's position in its parent frame at ``qpos = 0``, (3,) m.
         abs_angle: per body name, the ``qpos`` indices of the hinges summed to get its angle.
+        root_joints: the slide joints along x and z of the planar root.
     """
 
     names: tuple[str, ...]
@@ -58,12 +60,19 @@ class PaperCoordinates:
     joint_names: tuple[str, ...]
     root_pos: np.ndarray
     abs_angle: dict[str, tuple[int, ...]]
+    root_joints: tuple[str, str] = ("rootx", "rootz")
 
     @classmethod
     def from_model(
-        cls, model: mujoco.MjModel, names: tuple[str, ...], targets: tuple[str, ...]
+        cls,
+        model: mujoco.MjModel,
+        names: tuple[str, ...],
+        targets: tuple[str, ...],
+        *,
+        root: str = "trunk",
+        root_joints: tuple[str, str] = ("rootx", "rootz"),
     ) -> PaperCoordinates:
-        """Builds the map from a compiled model whose root body carries the planar root joints."""
+        """Builds the map from a compiled model whose ``root`` body carries the planar root."""
         if model.nq != model.nv:
             raise ModelError(f"paper coordinates need nq == nv, got nq={model.nq}, nv={model.nv}")
         joint_names = tuple(model.joint(j).name for j in range(model.njnt))
@@ -79,13 +88,13 @@ class PaperCoordinates:
                         idx.append(int(model.jnt_qposadr[j]))
                 body = model.body_parentid[body]
             abs_angle[model.body(b).name] = tuple(sorted(idx))
-        root = model.body("trunk").id
         coords = cls(
             names=tuple(names),
             targets=tuple(targets),
             joint_names=joint_names,
-            root_pos=np.array(model.body_pos[root]),
+            root_pos=np.array(model.body_pos[model.body(root).id]),
             abs_angle=abs_angle,
+            root_joints=tuple(root_joints),
         )
         if len(names) != model.nq or len(targets) != model.nq:
             raise ModelError(f"paper coordinates must number nq={model.nq}, got {len(names)}")
@@ -105,9 +114,11 @@ class PaperCoordinates:
         for row, target in enumerate(self.targets):
             target = self._resolve(target, stance)
             if target == "hip_x":
-                p[row, self.joint_names.index("rootx")] = 1.0
+                p[row, self.joint_names.index(self.root_joints[0])] = 1.0
             elif target == "hip_z":
-                p[row, self.joint_names.index("rootz")] = 1.0
+                p[row, self.joint_names.index(self.root_joints[1])] = 1.0
+            elif target.startswith("joint:"):
+                p[row, self.joint_names.index(target[6:])] = 1.0
             else:
                 p[row, list(self.abs_angle[target])] = 1.0
         return p

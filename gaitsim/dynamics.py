@@ -128,8 +128,8 @@ def contact_velocity(biped: Biped, data: mujoco.MjData, contacts: Sequence[str])
 def floor_friction(biped: Biped) -> float:
     """Returns the model's floor friction coefficient mu (MuJoCo takes the max over a pair)."""
     m = biped.model
-    floor = m.geom("floor").id
-    feet = [m.geom(s).id for s in biped.all_contact_sites]
+    floor = m.geom(biped.floor_geom).id
+    feet = [m.geom(g).id for g in biped.all_contact_geoms]
     return float(max(m.geom_friction[floor, 0], *(m.geom_friction[g, 0] for g in feet)))
 
 
@@ -264,7 +264,7 @@ def _free_coordinates(biped: Biped, contacts: tuple[str, ...], count: int) -> tu
     names: list[str] = []
     for site in contacts:
         body = m.body(m.site_bodyid[m.site(site).id]).name
-        side = site.split("_", 1)[0]
+        side = biped.side_of(site)
         coords = biped.coordinates
         for name, target in zip(coords.names, coords.targets, strict=True):
             if target.format(stance=side, swing="right" if side == "left" else "left") == body:

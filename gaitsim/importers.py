@@ -208,7 +208,9 @@ def _build(
                 f" '{_CTRL}<actuator>')"
             )
     used_joints = sorted({c for q, c in kinds.values() if q != "ctrl" and c in joints})
-    used_paper = sorted({c for q, c in kinds.values() if q != "ctrl" and c in paper})
+    used_paper = sorted(
+        {c for q, c in kinds.values() if q != "ctrl" and c in paper and c not in joints}
+    )
     if used_joints and used_paper:
         raise TrajectoryError(
             f"{label}s mix MuJoCo joint names {used_joints} and paper coordinates {used_paper};"

@@ -19,7 +19,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from gaitsim import params
+from gaitsim import params, user_mjcf
 from gaitsim.coordinates import PaperCoordinates, other_side
 from gaitsim.errors import ModelError
 from gaitsim.params import Param
@@ -36,7 +36,10 @@ __all__ = [
     "variant_options",
 ]
 
-_ROOT_JOINTS = ("rootx", "rootz", "rooty")
+_ROOT_JOINTS = MappingProxyType({"x": "rootx", "z": "rootz", "pitch": "rooty"})
+_SENSORS = MappingProxyType({"left": "left_foot_contact", "right": "right_foot_contact"})
+_FALL_HEIGHT = 0.5  # m, hip height below which a bundled biped has fallen
+_USER_FALL = 0.5  # a user model has fallen below this fraction of its reference hip height
 
 
 def mjcf_dir() -> Path:
@@ -67,7 +70,18 @@ class Biped:
         contact_sites: per physical foot, the site names of its contact points.
         coordinates: map to the paper's generalised coordinates.
         parameters: the parameter rows this variant uses, with sources.
-        height: length of the kinematic chain from sole to the top of the trunk, m.
+        height: length of the kinematic chain from sole to the top of the trunk, m (a user
+            model: the hip height at its reference pose).
+        root_body: the body carrying the planar root joints.
+        root_joints: the planar root's joints by role, ``{"x": ..., "z": ..., "pitch": ...}``.
+        floor_geom: the floor plane geom.
+        hip_site: the site at the root body's origin (the hip of the bundled models).
+        camera: the tracking camera of the video.
+        contact_geoms: per physical foot, its collision geoms.
+        contact_sensors: per physical foot, its contact sensor (``reduce="netforce"``).
+        zmp_feet: per flat foot, ``(ankle site, heel, toe)``: the ZMP must lie between ``heel`` m
+            behind and ``toe`` m ahead of the ankle (Kaddar 14); empty for point feet.
+        fall_height: hip height below which the biped has fallen, m.
     """
 
     name: str
@@ -81,6 +95,17 @@ class Biped:
     coordinates: PaperCoordinates
     parameters: tuple[Param, ...]
     height: float
+    root_body: str = "trunk"
+    root_joints: Mapping[str, str] = dataclasses.field(default_factory=lambda: _ROOT_JOINTS)
+    floor_geom: str = "floor"
+    hip_site: str = "hip"
+    camera: str = "track"
+    contact_geoms: Mapping[str, tuple[str, ...]] | None = None
+    contact_sensors: Mapping[str, str] = dataclasses.field(default_factory=lambda: _SENSORS)
+    zmp_feet: Mapping[str, tuple[str, float, float]] = dataclasses.field(
+        default_factory=lambda: MappingProxyType({})
+    )
+    fall_height: float = _FALL_HEIGHT
 
     @property
     def nq(self) -> int:
@@ -100,7 +125,7 @@ class Biped:
     @property
     def total_mass(self) -> float:
         """Total mass of the robot in kg."""
-        return float(self.model.body_subtreemass[self.model.body("trunk").id])
+        return float(self.model.body_subtreemass[self.model.body(self.root_body).id])
 
     @property
     def actuation_matrix(self) -> np.ndarray:
@@ -118,6 +143,25 @@ class Biped:
     def all_contact_sites(self) -> tuple[str, ...]:
         """Every contact site, left foot first."""
         return self.contact_sites["left"] + self.contact_sites["right"]
+
+    @property
+    def all_contact_geoms(self) -> tuple[str, ...]:
+        """Every foot collision geom, left foot first (bundled models: named like the sites)."""
+        geoms = self.contact_geoms or self.contact_sites
+        return geoms["left"] + geoms["right"]
+
+    def side_of(self, site: str) -> str:
+        """Returns the physical foot, ``"left"`` or ``"right"``, of a contact site."""
+        for side, sites in self.contact_sites.items():
+            if site in sites:
+                return side
+        raise ModelError(
+            f"unknown contact site {site!r} for {self.name!r}; available: {self.all_contact_sites}"
+        )
+
+    def root_index(self, role: str) -> int:
+        """Returns the ``qpos`` index of a planar root joint: ``"x"``, ``"z"`` or ``"pitch"``."""
+        return self.joint_index(self.root_joints[role])
 
     def joint_index(self, joint: str) -> int:
         """Returns the ``qpos`` index of a named joint (every joint has one coordinate)."""
@@ -365,30 +409,35 @@ def _build_spec(name: str, variant: Mapping[str, Any]) -> tuple[mujoco.MjSpec, t
     return spec, tuple(rows)
 
 
-def load_model(name: str, **variant: Any) -> Biped:
-    """Builds a biped model by name.
+def load_model(name: str | None = None, **variant: Any) -> Biped:
+    """Builds a biped model by name, or a user's planar biped from its MJCF file.
 
     Args:
-        name: one of `model_names()`: ``"aoustin7"``, ``"kaddar9"``, ``"roussel4"``.
+        name: one of `model_names()`: ``"aoustin7"``, ``"kaddar9"``, ``"roussel4"``; or
+            ``"mjcf"`` (or None with ``path``): a user model (`gaitsim.user_mjcf`).
         **variant: model options; ``aoustin7``: ``params_set`` in ``winter`` (default),
             ``printed``, ``decimal``; ``kaddar9``: ``arms`` in ``active`` (default), ``bound``,
-            ``passive`` and shoulder spring ``k`` in N*m/rad (default 0).
+            ``passive`` and shoulder spring ``k`` in N*m/rad (default 0). A user model:
+            ``path`` (the MJCF file), the feet as ``feet={"left": names, "right": names}`` or
+            as ``left="NAME[,NAME...]"``, ``right=...`` (sites, or one collision geom each),
+            and optionally ``sha256``, the content hash the file must still have.
 
     Returns:
-        A `Biped` holding a freshly compiled `mujoco.MjModel` of the scene.
+        A `Biped` holding a freshly compiled `mujoco.MjModel` of the scene. A user model's
+        ``variant`` records ``path`` (absolute), ``sha256``, ``left`` and ``right``.
 
     Raises:
-        ModelError: unknown model, option or value; inconsistent options.
+        ModelError: unknown model, option or value; inconsistent options; a user model that is
+            missing, changed, not a planar biped, or whose feet are unknown or ambiguous.
     """
+    if name is None and "path" in variant or name == user_mjcf.USER_MODEL:
+        return _load_user(**variant)
+    if name is None:
+        raise ModelError(f"load_model needs a model id or path=...; available: {model_names()}")
     entry = _entry(name)
     variant = _check_variant(name, entry, variant)
     spec, rows = _build_spec(name, variant)
     model = spec.compile()
-    joint_names = tuple(model.joint(j).name for j in range(model.njnt))
-    act_names = tuple(model.actuator(a).name for a in range(model.nu))
-    dofs = np.array(
-        [model.jnt_dofadr[model.actuator_trnid[a, 0]] for a in range(model.nu)], dtype=int
-    )
     # welded arms have no coordinate: Kaddar's q keeps n + 1 angles, n = 6 with bound arms
     kept = [
         (n, t)
@@ -399,18 +448,93 @@ def load_model(name: str, **variant: Any) -> Biped:
         model, tuple(n for n, _ in kept), tuple(t for _, t in kept)
     )
     table = {p.symbol: p for p in rows}
+    zmp = {}
+    if "l_p" in table:  # flat feet (kaddar9): the ZMP between heel and toe, from the ankle
+        zmp = {s: (f"{s}_ankle", table["l_p"].value, table["l_d"].value) for s in ("left", "right")}
     return Biped(
         name=name,
         variant=MappingProxyType(dict(variant)),
         model=model,
         spec=spec,
-        joint_names=joint_names,
-        actuator_names=act_names,
-        actuated_dofs=dofs,
+        joint_names=_joint_names(model),
+        actuator_names=tuple(model.actuator(a).name for a in range(model.nu)),
+        actuated_dofs=_actuated_dofs(model),
         contact_sites=entry.contact_sites,
         coordinates=coords,
         parameters=rows,
         height=entry.height(table),
+        zmp_feet=MappingProxyType(zmp),
+    )
+
+
+def _joint_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    return tuple(model.joint(j).name for j in range(model.njnt))
+
+
+def _actuated_dofs(model: mujoco.MjModel) -> np.ndarray:
+    return np.array(
+        [model.jnt_dofadr[model.actuator_trnid[a, 0]] for a in range(model.nu)], dtype=int
+    )
+
+
+_USER_OPTIONS = ("path", "feet", "left", "right", "sha256")
+
+
+def _load_user(**options: Any) -> Biped:
+    """`load_model` of a user MJCF model (`gaitsim.user_mjcf`)."""
+    unknown = sorted(set(options) - set(_USER_OPTIONS))
+    if unknown:
+        raise ModelError(
+            f"unknown option {unknown[0]!r} for a user MJCF model; available: {list(_USER_OPTIONS)}"
+        )
+    if "path" not in options:
+        raise ModelError("a user MJCF model needs path=... (CLI: --mjcf PATH)")
+    feet = dict(options.get("feet") or {})
+    for side in user_mjcf.SIDES:
+        if options.get(side):
+            feet[side] = options[side]
+    sha = options.get("sha256")
+    user = user_mjcf.build(options["path"], feet, sha256=None if sha is None else str(sha))
+    spec = user.spec
+    model = spec.compile()
+    joints = _joint_names(model)
+    missing = [j for j in joints if not j]
+    if missing:
+        raise ModelError(f"every joint of a user model must be named; joints: {list(joints)}")
+    names = tuple(model.actuator(a).name for a in range(model.nu))
+    if not all(names):
+        raise ModelError(f"every actuator of a user model must be named; actuators: {list(names)}")
+    roots = (user.root_joints["x"], user.root_joints["z"])
+    coords = PaperCoordinates.from_model(
+        model, joints, tuple(f"joint:{j}" for j in joints), root=user.root_body, root_joints=roots
+    )
+    variant = {
+        "path": user.path,
+        "sha256": user.sha256,
+        "left": ",".join(user.feet["left"]),
+        "right": ",".join(user.feet["right"]),
+    }
+    return Biped(
+        name=user_mjcf.USER_MODEL,
+        variant=MappingProxyType(variant),
+        model=model,
+        spec=spec,
+        joint_names=joints,
+        actuator_names=names,
+        actuated_dofs=_actuated_dofs(model),
+        contact_sites=user.contact_sites,
+        coordinates=coords,
+        parameters=(),
+        height=user.height,
+        root_body=user.root_body,
+        root_joints=user.root_joints,
+        floor_geom=user.floor_geom,
+        hip_site=user.hip_site,
+        camera=user.camera,
+        contact_geoms=user.contact_geoms,
+        contact_sensors=user.contact_sensors,
+        zmp_feet=user.zmp_feet,
+        fall_height=_USER_FALL * user.height,
     )
 
 
@@ -443,7 +567,7 @@ def summary(biped: Biped) -> dict[str, float]:
     out = {
         "total_mass": biped.total_mass,
         "height": biped.height,
-        "com_height_standing": float(data.subtree_com[m.body("trunk").id][2]),
+        "com_height_standing": float(data.subtree_com[m.body(biped.root_body).id][2]),
         "nq": m.nq,
         "nu": m.nu,
     }

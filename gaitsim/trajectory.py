@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from gaitsim import models, storage
+from gaitsim import models, storage, user_mjcf
 from gaitsim.errors import TrajectoryError
 from gaitsim.storage import (
     CORE_ARRAYS,
@@ -439,13 +439,19 @@ class GaitTrajectory:
         return storage.write_npz(Path(path), self.header(), self.arrays())
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> GaitTrajectory:
+    def load(
+        cls, path: str | os.PathLike[str], *, mjcf: str | os.PathLike[str] | None = None
+    ) -> GaitTrajectory:
         """Reads and validates a trajectory written by `save`.
 
         Uses ``np.load(path, allow_pickle=False)`` only; object arrays and pickles are rejected.
+        A gait of a user MJCF model is checked against the file it records, which must still
+        have the recorded content hash.
 
         Args:
             path: an ``.npz`` file.
+            mjcf: where the gait's user MJCF model is now (CLI ``--mjcf``), instead of the path
+                it records; its content hash must still be the recorded one.
 
         Returns:
             The trajectory, equal to the one saved.
@@ -456,12 +462,27 @@ class GaitTrajectory:
         """
         try:
             header, arrays = storage.split_header(storage.read_npz(Path(path)))
+            if mjcf is not None:
+                header = _moved_model(header, mjcf)
             return _from_header(header, arrays)
         except TrajectoryError as exc:
             raise TrajectoryError(f"{os.fspath(path)}: {exc}") from None
 
 
 # --- from a header and its arrays ---------------------------------------------------------------
+def _moved_model(header: Mapping[str, Any], mjcf: str | os.PathLike[str]) -> dict[str, Any]:
+    """The header with its user MJCF model read from ``mjcf`` (`GaitTrajectory.load`)."""
+    if header.get("model") != user_mjcf.USER_MODEL:
+        raise TrajectoryError(
+            f"--mjcf: the gait is of the bundled model {short(header.get('model'))}, not of a user"
+            " MJCF model; leave --mjcf out"
+        )
+    variant = header.get("variant")
+    if not isinstance(variant, Mapping):
+        raise TrajectoryError(f"header variant must be a mapping, got {short(variant)}")
+    return {**header, "variant": {**variant, "path": os.fspath(Path(mjcf).expanduser().resolve())}}
+
+
 def _from_header(header: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> GaitTrajectory:
     """Builds a trajectory from a parsed header and its arrays (also unpickles)."""
     joint_names = _header_names("joint_names", header["joint_names"])

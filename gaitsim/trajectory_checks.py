@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from gaitsim import models
+from gaitsim import models, user_mjcf
 from gaitsim.errors import ModelError, TrajectoryError
 
 __all__ = [
@@ -261,6 +261,10 @@ class ModelInfo:
 
 @functools.lru_cache(maxsize=32)
 def _model_info_cached(name: str, items: tuple[tuple[str, Any], ...]) -> ModelInfo:
+    return _model_info(name, items)
+
+
+def _model_info(name: str, items: tuple[tuple[str, Any], ...]) -> ModelInfo:
     biped = models.load_model(name, **dict(items))
     mirror_u = biped.mirror_ctrl(np.arange(biped.nu))
     mirror_q = biped.mirror_permutation()
@@ -277,7 +281,7 @@ def _model_info_cached(name: str, items: tuple[tuple[str, Any], ...]) -> ModelIn
         sites=biped.all_contact_sites,
         mirror_q=mirror_q,
         mirror_u=mirror_u,
-        rootx=biped.joint_index("rootx"),
+        rootx=biped.root_index("x"),
     )
 
 
@@ -304,6 +308,8 @@ def model_info(name: Any, variant: Any) -> ModelInfo:
         )
     items = _variant_items(variant)
     try:
+        if name == user_mjcf.USER_MODEL:  # a file that may change: read and hash it each time
+            return _model_info(name, items)
         return _model_info_cached(name, items)
     except ModelError as exc:
         field = "variant" if name in models.model_names() else "model"

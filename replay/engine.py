@@ -31,7 +31,6 @@ __all__ = ["CopyRun", "Engine"]
 
 _TOUCHDOWN_FRACTION = 0.5  # a touchdown counts only after this fraction of the step
 _LATE_FRACTION = 0.25  # a step whose touchdown is later than T (1 + this) has failed
-_FALL_HEIGHT = 0.5  # m, hip height below which the biped has fallen
 _CTRL_ABSURD = 1e5  # N*m, torques beyond this mean the controller has diverged
 
 
@@ -100,7 +99,8 @@ class Engine:
         self.infos: dict[int, StepInfo] = {}
         m = nominal.model
         self.dt = m.opt.timestep
-        self.hip = m.site("hip").id
+        self.hip = m.site(nominal.hip_site).id
+        self.fall_height = nominal.fall_height
         self.sid = {s: m.site(s).id for s in nominal.all_contact_sites}
         self.runs = [CopyRun() for _ in range(n)]
         self.recorded = np.zeros(n, bool)
@@ -222,11 +222,11 @@ class Engine:
         tau = t_now[g] - self.start[g]
         xpos = be.fields["site_xpos"][g]
         z = {c: xpos[:, i, 2] for c, i in self.sid.items()}  # contact-point heights per copy
-        fall = xpos[:, self.hip, 2] < _FALL_HEIGHT
+        fall = xpos[:, self.hip, 2] < self.fall_height
         go = ~fall
         if fall.any():
             for i in g[fall]:
-                self.end(i, f"fell: hip below {_FALL_HEIGHT} m at t = {t_now[i]:.4f} s")
+                self.end(i, f"fell: hip below {self.fall_height:g} m at t = {t_now[i]:.4f} s")
         imp = st.impact
         if imp is not None:  # the passive impact within the step
             pending = go & ~self.impacted[g] & (tau > _TOUCHDOWN_FRACTION * imp.t)

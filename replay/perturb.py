@@ -103,7 +103,7 @@ def perturb_state(
     data.qvel[dofs] += rng.normal(0.0, p.qvel_noise, dofs.size)
     mujoco.mj_kinematics(biped.model, data)
     lowest = min(data.site(s).xpos[2] for s in stance)
-    data.qpos[biped.joint_index("rootz")] -= lowest
+    data.qpos[biped.root_index("z")] -= lowest
     mujoco.mj_forward(biped.model, data)
     # the stance contact must not move: project the velocity onto J qvel = 0
     jac = dynamics.contact_jacobian(biped, data, tuple(stance))
@@ -116,7 +116,7 @@ def apply_push(biped: Biped, data: mujoco.MjData, impulse: float) -> None:
     m = biped.model
     mujoco.mj_forward(m, data)
     jacp = np.zeros((3, m.nv))
-    mujoco.mj_jacBodyCom(m, data, jacp, None, m.body("trunk").id)
+    mujoco.mj_jacBodyCom(m, data, jacp, None, m.body(biped.root_body).id)
     mass = dynamics.mass_matrix(biped, data)
     data.qvel[:] += np.linalg.solve(mass, jacp.T @ np.array([impulse, 0.0, 0.0]))
     mujoco.mj_forward(m, data)

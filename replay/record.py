@@ -66,6 +66,29 @@ class Derived:
     zmp: dict
 
 
+def _geom_sites(biped: models.Biped) -> dict[int, list[int]]:
+    """Foot collision geom id -> indices (into `Biped.all_contact_sites`) of its foot's points.
+
+    A bundled model's contact geom is named like its one site; a user's foot geom carries the
+    points of its foot (``<geom>_heel``, ``<geom>_toe``).
+    """
+    m = biped.model
+    sites = biped.all_contact_sites
+    if biped.contact_geoms is None:
+        return {m.geom(s).id: [j] for j, s in enumerate(sites)}
+    out: dict[int, list[int]] = {}
+    for side, geoms in biped.contact_geoms.items():
+        points = [sites.index(s) for s in biped.contact_sites[side]]
+        for g in geoms:
+            out[m.geom(g).id] = points
+    return out
+
+
+def _dist(d: mujoco.MjData, site: int, con) -> float:
+    """Distance in the x-z plane from a site to a contact point, m."""
+    return float(np.hypot(*(d.site_xpos[site][[0, 2]] - con.pos[[0, 2]])))
+
+
 def derive(biped: models.Biped, rec: Recorder) -> Derived:
     """The per-sample arrays of the recorded run of ``biped`` (its simulated model)."""
     m = biped.model
@@ -73,9 +96,10 @@ def derive(biped: models.Biped, rec: Recorder) -> Derived:
     n = rec.size
     sites = biped.all_contact_sites
     sid = [m.site(s).id for s in sites]
-    floor = m.geom("floor").id
-    geom_site = {m.geom(s).id: j for j, s in enumerate(sites)}
-    adr = {side: m.sensor_adr[m.sensor(f"{side}_foot_contact").id] for side in ("left", "right")}
+    floor = m.geom(biped.floor_geom).id
+    geom_sites = _geom_sites(biped)
+    adr = {side: m.sensor_adr[m.sensor(name).id] for side, name in biped.contact_sensors.items()}
+    root = m.body(biped.root_body).id
     t, qpos, qvel = np.empty(n), np.empty((n, biped.nq)), np.empty((n, biped.nv))
     com = np.empty((n, 2))
     points = np.empty((len(sites), n, 2))
@@ -89,14 +113,16 @@ def derive(biped: models.Biped, rec: Recorder) -> Derived:
         mujoco.mj_forward(m, d)
         t[i] = d.time
         qpos[i], qvel[i] = d.qpos, d.qvel
-        com[i] = d.subtree_com[1][[0, 2]]
+        com[i] = d.subtree_com[root][[0, 2]]
         points[:, i] = d.site_xpos[sid][:, [0, 2]]
         sens[i] = d.sensordata
         for c in range(d.ncon):
             con = d.contact[c]
             geom = con.geom2 if con.geom1 == floor else con.geom1
-            j = geom_site.get(geom)
-            if j is not None:
+            near = geom_sites.get(geom)
+            if near is not None:
+                # a foot geom with several points (heel, toe): the point nearest the contact
+                j = near[0] if len(near) == 1 else min(near, key=lambda k: _dist(d, sid[k], con))
                 mujoco.mj_contactForce(m, d, c, wrench)
                 f_world = con.frame.reshape(3, 3).T @ wrench[:3]  # force on geom2 by geom1
                 sign = 1.0 if con.geom2 == geom else -1.0  # ground reaction on the foot

@@ -40,30 +40,31 @@ def check_reference(
 
     for ph in trajectory.phases:
         mask = (t >= ph.t0) & (t <= ph.t1)
+        solved = None  # (samples, contacts, 2): one inverse dynamics per sample for every site
         for site in ph.contacts:
             f = None
             if trajectory.contact_forces is not None and site in trajectory.contact_forces:
                 f = np.asarray(trajectory.contact_forces[site])[mask]
             if f is None:
-                f = np.array(
-                    [
-                        dynamics.inverse_dynamics(biped, at(q, v), a, ph.contacts, mu=mu).forces[
-                            ph.contacts.index(site)
+                if solved is None:
+                    solved = np.array(
+                        [
+                            dynamics.inverse_dynamics(biped, at(q, v), a, ph.contacts, mu=mu).forces
+                            for q, v, a in zip(
+                                trajectory.qpos[mask],
+                                trajectory.qvel[mask],
+                                trajectory.qacc[mask],
+                                strict=True,
+                            )
                         ]
-                        for q, v, a in zip(
-                            trajectory.qpos[mask],
-                            trajectory.qvel[mask],
-                            trajectory.qacc[mask],
-                            strict=True,
-                        )
-                    ]
-                )
+                    ).reshape(int(mask.sum()), len(ph.contacts), 2)
+                f = solved[:, ph.contacts.index(site)]
             on = {"source": src, "step": 0, "tol": _FORCE_ROUNDING, "contact": site}
             out.append(checks.unilateral(t[mask], f[:, 1], **on))
             out.append(checks.friction_cone(t[mask], f, mu=mu, **on))
         # clearance of the feet that are not in contact, interior samples of the phase
-        sides = {s.split("_", 1)[0] for s in ph.contacts}
-        free = [s for s in biped.all_contact_sites if s.split("_", 1)[0] not in sides]
+        sides = {biped.side_of(s) for s in ph.contacts}
+        free = [s for s in biped.all_contact_sites if biped.side_of(s) not in sides]
         if free:
             idx = np.flatnonzero(mask)[1:-1]
             heights = []

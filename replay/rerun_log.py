@@ -528,7 +528,7 @@ def _blueprint(result: ReplayResult, biped: models.Biped) -> rrb.Blueprint:
         )
         for c in _check_series(result)
     ]
-    x = result.qpos[:, biped.joint_index("rootx")] if result.t.size else np.zeros(1)
+    x = result.qpos[:, biped.root_index("x")] if result.t.size else np.zeros(1)
     # the eye frames the whole walk: the web viewer (0.41) does not move the eye with the tracked
     # entity, and a viewer opens at the end of the run, where an eye left at the start sees nothing
     x_mid, span = 0.5 * float(x.min() + x.max()), float(x.max() - x.min())
@@ -576,7 +576,7 @@ def _blueprint(result: ReplayResult, biped: models.Biped) -> rrb.Blueprint:
 
 def tracking_entity(biped: models.Biped) -> str:
     """The entity the 3D view follows: the root body of the biped (its trunk), ``/world/trunk``."""
-    return _body_path(biped.model, 1)
+    return _body_path(biped.model, biped.model.body(biped.root_body).id)
 
 
 def _check_inputs(result: ReplayResult, reference: GaitTrajectory | None) -> models.Biped:

@@ -154,7 +154,7 @@ def apply_reset(
         mujoco.mj_forward(m, data)
     else:
         dt = m.opt.timestep
-        geoms = [m.geom("floor").id, *(m.geom(s).id for s in biped.all_contact_sites)]
+        geoms = [m.geom(biped.floor_geom).id, *(m.geom(g).id for g in biped.all_contact_geoms)]
         solref = np.array(m.geom_solref[geoms])
         m.opt.timestep = pulse_width / _SUBSTEPS
         # the soft contact must act within the pulse: time constant 2 substeps (MuJoCo's minimum)

@@ -18,7 +18,6 @@ from gaitsim import checks, dynamics, models
 __all__ = ["segments", "simulation_checks", "takeoffs"]
 
 _SETTLE = 0.02  # s after a reset during which soft-contact transients are not judged
-_FALL_HEIGHT = 0.5  # m, hip height below which the biped has fallen
 _SLIP_TOL = 2e-3  # m, stance-tip drift allowed per step
 _GRAZE_TOL = 1e-3  # m, how far below z = 0 a swing point may dip (stance-point sinkage)
 _FORCE_TOL = 1e-3  # N, friction and unilateral slack for soft contacts
@@ -52,7 +51,6 @@ def simulation_checks(
     src = "simulation"
     dofs = biped.actuated_dofs
     names = [biped.joint_names[d] for d in dofs]
-    p = {row.symbol: row.value for row in biped.parameters}
     for k, first, last, phases in bounds:
         if last <= first:
             continue
@@ -62,7 +60,7 @@ def simulation_checks(
             ts = res.t[a:b]
             # transients after a reset (a later step) or an impact (a later phase) are not judged
             settle = ts >= ts[0] + _SETTLE if (k or j) else np.ones(ts.size, bool)
-            sides = list(dict.fromkeys(c.split("_", 1)[0] for c in stance))
+            sides = list(dict.fromkeys(biped.side_of(c) for c in stance))
             for side in sides:
                 f = res.contact_forces[side][a:b]
                 on = {"source": src, "step": k, "tol": _FORCE_TOL, "contact": f"{side} foot"}
@@ -75,8 +73,9 @@ def simulation_checks(
                 )
             for side in sides:
                 foot = biped.contact_sites[side]
-                if len(foot) == 2 and set(foot) <= set(stance):  # flat foot: Kaddar (14)
-                    ankle = _ankle_x(biped, res.qpos[a:b], side)
+                if side in biped.zmp_feet and set(foot) <= set(stance):  # flat: Kaddar (14)
+                    ankle_site, heel, toe = biped.zmp_feet[side]
+                    ankle = _ankle_x(biped, res.qpos[a:b], ankle_site)
                     z = res.zmp[side][a:b]
                     ok = settle & np.isfinite(z)
                     out.append(
@@ -84,8 +83,8 @@ def simulation_checks(
                             ts[ok],
                             z[ok],
                             ankle[ok],
-                            heel=p["l_p"],
-                            toe=p["l_d"],
+                            heel=heel,
+                            toe=toe,
                             source=src,
                             step=k,
                             tol=1e-4,
@@ -111,8 +110,8 @@ def simulation_checks(
                 )
         err = res.qpos_ref[sl][:, dofs] - res.qpos[sl][:, dofs]
         out.append(checks.tracking(t, err, rms_tol=_RMS_TOL, max_tol=_MAX_TOL, step=k, names=names))
-        hip = res.qpos[sl][:, biped.joint_index("rootz")] + biped.model.body("trunk").pos[2]
-        out.append(checks.fall(t, hip, min_height=_FALL_HEIGHT, step=k))
+        hip = res.qpos[sl][:, biped.root_index("z")] + biped.model.body(biped.root_body).pos[2]
+        out.append(checks.fall(t, hip, min_height=biped.fall_height, step=k))
         out += checks.model_limits(biped, t, res.qpos[sl], res.ctrl[sl], source=src, step=k)
     if res.fell:
         last = bounds[-1][0] if bounds else 0
@@ -152,12 +151,12 @@ def simulation_checks(
         out.append(checks.impulsive_friction(r.time, imp, mu=mu, source=src, step=r.step, tol=1e-9))
         # take-off: the hind contact leaves upward and carries no force in the next step
         d = dynamics.state(biped, r.qpos_after, r.qvel_after)
-        hind = biped.contact_sites[r.hind.split("_", 1)[0]]  # every point of the leaving foot
+        hind = biped.contact_sites[biped.side_of(r.hind)]  # every point of the leaving foot
         vz = min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in hind)
         # the leaving foot's swing: the next step after a reset that ends a step, the rest of
         # the step after a passive impact within it
         nxt = res.step == (r.step if r.mode == "impact" else r.step + 1)
-        side = r.hind.split("_", 1)[0]
+        side = biped.side_of(r.hind)
         window = nxt & (res.t >= r.time + _SETTLE)
         if window.any():  # up to 80 % of the swing: its own touchdown is not a take-off failure
             t_next = res.t[window]
@@ -178,11 +177,11 @@ def simulation_checks(
     return out
 
 
-def _ankle_x(biped: models.Biped, qpos: np.ndarray, side: str) -> np.ndarray:
-    """World x of the ankle of one foot along ``qpos`` (N, nq), m."""
+def _ankle_x(biped: models.Biped, qpos: np.ndarray, site: str) -> np.ndarray:
+    """World x of the ankle site of one foot along ``qpos`` (N, nq), m."""
     data = mujoco.MjData(biped.model)
     out = np.empty(len(qpos))
-    sid = biped.model.site(f"{side}_ankle").id
+    sid = biped.model.site(site).id
     for i, q in enumerate(qpos):
         data.qpos[:] = q
         mujoco.mj_kinematics(biped.model, data)
@@ -191,12 +190,12 @@ def _ankle_x(biped: models.Biped, qpos: np.ndarray, side: str) -> np.ndarray:
 
 
 def takeoffs(
-    t: np.ndarray, step: np.ndarray, forces: dict, resets: list
+    biped: models.Biped, t: np.ndarray, step: np.ndarray, forces: dict, resets: list
 ) -> list[tuple[int, float]]:
     """First sample after each reset at which the leaving foot carries no normal force."""
     out = []
     for r in resets:
-        side = r.hind.split("_", 1)[0]
+        side = biped.side_of(r.hind)
         swing = (step == r.step) & (t >= r.time) if r.mode == "impact" else step == r.step + 1
         after = np.flatnonzero(swing & (forces[side][:, 1] <= 0.0)) if forces[side].size else []
         if len(after):

@@ -187,8 +187,9 @@ class ReplayResult:
         pitch) in rad, and the hip height error in m.
         """
         biped = models.load_model(self.model, **self.variant)
-        angles = [i for i, n in enumerate(biped.joint_names) if n not in ("rootx", "rootz")]
-        z = biped.joint_index("rootz")
+        slides = (biped.root_index("x"), biped.root_index("z"))
+        angles = [i for i in range(biped.nq) if i not in slides]
+        z = biped.root_index("z")
         out = []
         for k in np.unique(self.step):
             last = int(np.flatnonzero(self.step == k)[-1])
@@ -248,7 +249,7 @@ class ReplayResult:
 
 def _set_friction(biped: models.Biped, mu: float) -> None:
     m = biped.model
-    for g in [m.geom("floor").id, *(m.geom(s).id for s in biped.all_contact_sites)]:
+    for g in [m.geom(biped.floor_geom).id, *(m.geom(n).id for n in biped.all_contact_geoms)]:
         m.geom_friction[g, 0] = mu
 
 
@@ -310,7 +311,7 @@ def result_of(
         contact_forces=d.contact_forces,
         contact_points=d.contact_points,
         point_forces=d.point_forces,
-        takeoffs=takeoffs(d.t, step, d.contact_forces, resets),
+        takeoffs=takeoffs(biped, d.t, step, d.contact_forces, resets),
         com=d.com,
         zmp=d.zmp,
         touchdowns=run.touchdowns,

@@ -206,7 +206,7 @@ def render_frames(
     slowmo: float = 1.0,
     shadows: bool = False,
     overlay: bool = True,
-    camera: str = CAMERA,
+    camera: str | None = None,
 ) -> Iterator[np.ndarray]:
     """Returns an iterator over the video frames of a replay, each (height, width, 3) uint8.
 
@@ -220,7 +220,8 @@ def render_frames(
         slowmo: slow-motion factor (see `render_video`).
         shadows: render shadows.
         overlay: draw time, step and contact phase.
-        camera: the model camera to render through.
+        camera: the model camera to render through (default: the model's tracking camera,
+            `CAMERA` for the bundled models).
 
     Returns:
         An iterator yielding one RGB frame per entry of `frame_samples`.
@@ -230,7 +231,9 @@ def render_frames(
     """
     if not isinstance(result, ReplayResult):
         raise TypeError(f"result must be a replay.ReplayResult, got {type(result).__name__}")
-    m = models.load_model(result.model, **result.variant).model
+    biped = models.load_model(result.model, **result.variant)
+    m = biped.model
+    camera = biped.camera if camera is None else camera
     _check_options(result, width, height, fps, slowmo, m)
     if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
         cameras = [m.camera(c).name for c in range(m.ncam)]
@@ -283,7 +286,7 @@ def render_video(
     slowmo: float = 1.0,
     shadows: bool = False,
     overlay: bool = True,
-    camera: str = CAMERA,
+    camera: str | None = None,
 ) -> Path:
     """Renders a replay offscreen to an H.264 video (``.mp4``).
 

@@ -40,7 +40,6 @@ __all__ = ["WbcWeights", "WholeBodyQP", "default_weights"]
 
 _EQUALITY = 5  # DAQP sense flags: ACTIVE | IMMUTABLE
 _FREE = 1e30  # DAQP's infinite bound
-_BASE = ("rootx", "rootz", "rooty")
 _RANK_TOL = 1e-9  # relative singular value below which a contact row is dependent
 
 
@@ -125,7 +124,7 @@ class _WholeBody:
         self.weights = weights or default_weights()
         self.act = np.asarray(biped.actuated_dofs)
         self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
-        self.base = np.array([biped.joint_index(j) for j in _BASE])
+        self.base = np.array([biped.root_index(r) for r in ("x", "z", "pitch")])
         gear = np.asarray(biped.actuation_matrix)[self.act, np.arange(biped.nu)]
         self.inv_gear = 1.0 / gear
         self.lo, self.hi = ctrl_bounds(biped)
