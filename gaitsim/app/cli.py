@@ -161,17 +161,33 @@ def _parse_phase(item: str) -> Any:
     return Phase(start, end, kind, tuple(s.strip() for s in sites.split(",")))
 
 
+def _import_model(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
+    """The model id and variant of ``import``: a bundled model, or ``--mjcf`` with ``--foot``."""
+    from gaitsim import user_mjcf
+
+    if args.mjcf is None:
+        if args.foot:
+            raise ModelError("--foot names the feet of a --mjcf model; give --mjcf PATH")
+        return args.model, _parse_variant(args.variant)
+    if args.variant:
+        raise ModelError("--variant is for the bundled models; a --mjcf model has none")
+    feet = user_mjcf.parse_feet(args.foot)
+    biped = models.load_model(path=args.mjcf, feet=feet)  # the model's errors before the file's
+    return biped.name, {k: v for k, v in biped.variant.items() if k != "sha256"}
+
+
 def _cmd_import(args: argparse.Namespace, out) -> int:
     from gaitsim import hybrid, importers
     from gaitsim.app import outputs
     from gaitsim.trajectory import Cyclic
 
+    model, variant = _import_model(args)
     phases = [_parse_phase(p) for p in args.phase] or None
     outputs.check_outputs({"-o/--output": args.output})
     traj = importers.import_file(
         args.file,
-        model=args.model,
-        variant=_parse_variant(args.variant),
+        model=model,
+        variant=variant,
         units=args.units,
         stance=args.stance,
         phases=phases,
@@ -191,7 +207,7 @@ def _cmd_import(args: argparse.Namespace, out) -> int:
 def _cmd_inspect(args: argparse.Namespace, out) -> int:
     from gaitsim.trajectory import SCHEMA, SCHEMA_VERSION, GaitTrajectory
 
-    traj = GaitTrajectory.load(args.file)
+    traj = GaitTrajectory.load(args.file, mjcf=args.mjcf)
     n, t = traj.n_samples, traj.t
     print(f"{args.file} ({SCHEMA} v{SCHEMA_VERSION})", file=out)
     print(f"  model       {traj.model} ({_variant_label(dict(traj.variant))})", file=out)
@@ -237,7 +253,21 @@ def _add_import(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("import", help="import a CSV or MATLAB .mat gait as a trajectory .npz")
     p.add_argument("file", help="a .csv or .mat file")
-    p.add_argument("--model", required=True, help="model id, e.g. aoustin7 (required)")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--model", help="a bundled model id, e.g. aoustin7 (or --mjcf)")
+    g.add_argument(
+        "--mjcf",
+        metavar="PATH",
+        help="your own planar biped's MJCF file (read, never written; or --model)",
+    )
+    p.add_argument(
+        "--foot",
+        action="append",
+        default=[],
+        metavar="SIDE=NAME[,NAME...]",
+        help="with --mjcf, both feet: left=... and right=..., each its sites (a point foot, or"
+        " heel and toe points) or one sphere, capsule or box geom (its contact patch)",
+    )
     p.add_argument(
         "--variant",
         action="append",
@@ -359,6 +389,9 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_import(sub)
     p = sub.add_parser("inspect", help="summarise a trajectory .npz file")
     p.add_argument("file", help="a trajectory .npz file")
+    from gaitsim.app.cli_common import mjcf_argument
+
+    mjcf_argument(p)
     p.set_defaults(func=_cmd_inspect)
     return parser
 

@@ -17,6 +17,7 @@ from gaitsim.app.cli_common import (
     executor_arguments,
     limit_text,
     limited_option,
+    mjcf_argument,
     number,
     span,
     sweep_options,
@@ -194,7 +195,7 @@ def _cmd_validate(args: argparse.Namespace, out) -> int:
     rrd = None if args.no_rrd else (Path(args.rrd).absolute() if args.rrd else "run.rrd")
     video = None if args.no_video else (Path(args.video).absolute() if args.video else "run.mp4")
     pipelines.check_validate_outputs(args.out, rrd=rrd, video=video)
-    trajectory = GaitTrajectory.load(args.gait)
+    trajectory = GaitTrajectory.load(args.gait, mjcf=args.mjcf)
     run = pipelines.validate(
         trajectory,
         args.out,
@@ -243,7 +244,7 @@ def _cmd_robustness(args: argparse.Namespace, out) -> int:
     outputs.check_outputs(
         {"-o/--output": json_path, "-o/--output (plot)": robustness.plot_path(json_path)}
     )
-    trajectory = GaitTrajectory.load(args.gait)
+    trajectory = GaitTrajectory.load(args.gait, mjcf=args.mjcf)
     with progress.working(f"replaying {args.n * len(pushes)} perturbed copies (mujoco.batch)"):
         report = robustness.robustness(
             trajectory,
@@ -443,6 +444,7 @@ def _robustness_parser(sub: argparse._SubParsersAction) -> None:
         help="replay perturbed copies of a gait in one mujoco.batch run: survival versus push",
     )
     p.add_argument("gait", help="gait file (.npz)")
+    mjcf_argument(p)
     limited_option(p, "--steps", "steps", 5, "steps each copy must complete to survive")
     limited_option(p, "--n", "copies", 1, "copies per push size (noise seeds 0..n-1)")
     p.add_argument(
@@ -499,6 +501,7 @@ def _validate_parser(sub: argparse._SubParsersAction) -> None:
         "validate", help="replay a gait in MuJoCo and check it (exit 0 ok, 1 a check failed)"
     )
     p.add_argument("gait", help="gait file (.npz)")
+    mjcf_argument(p)
     replay_arguments(p)
     p.add_argument(
         "--out",

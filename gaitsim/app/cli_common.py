@@ -14,6 +14,7 @@ __all__ = [
     "executor_arguments",
     "limit_text",
     "limited_option",
+    "mjcf_argument",
     "number",
     "parse_range",
     "span",
@@ -132,4 +133,14 @@ def executor_arguments(p: argparse.ArgumentParser, *, default_output: str) -> No
     )
     p.add_argument(
         "-o", "--output", default=default_output, help="CSV to write (default: %(default)s)"
+    )
+
+
+def mjcf_argument(p: argparse.ArgumentParser) -> None:
+    """Adds ``--mjcf PATH``: where a gait's user MJCF model is now (its hash must not change)."""
+    p.add_argument(
+        "--mjcf",
+        metavar="PATH",
+        help="the gait's own MJCF model, if it moved since 'gaitsim import --mjcf' (its content"
+        " must be unchanged; default: the path the gait records)",
     )
