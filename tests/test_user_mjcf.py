@@ -307,5 +307,5 @@ def test_the_readme_example_imports_the_shipped_walker_squat(tmp_path, capsys):
     _import(example, gait, capsys)
     code, text, err = _gaitsim("inspect", str(gait), capsys=capsys)
     assert code == 0, err
-    assert "201 samples over t = [0, 2] s" in text
+    assert "201 over t = [0, 2] s" in text
     assert f"path={WALKER}" in text and "left=left_foot" in text
