@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import pytest
 
@@ -60,3 +61,25 @@ def test_sweep_top_speed_bad_input_exit_2(argv, tmp_path, capsys):
     assert code == 2, argv
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert not (tmp_path / "t.csv").exists()
+
+
+def test_reverdict_redoes_the_verdicts_and_keeps_the_optima(tmp_path):
+    out = tmp_path / "c.csv"
+    argv = ["sweep", "cyclic", "--arms", "bound", "--speeds", "1.0", "--replay-steps", "1",
+            "--maxiter", "0", "--executor", "serial", "-o", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    (path,) = (tmp_path / "c.csv.points").glob("[0-9a-f]*.json")
+    before = json.loads(path.read_text())
+    # an older record: no cause fields, a stale verdict
+    stale = dict(before, result={k: v for k, v in before["result"].items() if "cause" not in k})
+    stale["result"]["replay_failure"] = "stale"
+    path.write_text(json.dumps(stale))
+    assert cli.main(["sweep", "reverdict", str(out)]) == 0
+    after = json.loads(path.read_text())
+    assert after["state"] == before["state"] and after["params"] == before["params"]
+    assert after["result"]["C_Gamma"] == before["result"]["C_Gamma"]  # the optimum is kept
+    for pre in ("replay", "replay_ff", "replay_wbcs"):  # and the verdicts are redone
+        assert after["result"][f"{pre}_failure"] == before["result"][f"{pre}_failure"]
+        assert after["result"][f"{pre}_cause"] == before["result"][f"{pre}_cause"]
+    (row,) = list(csv.DictReader(out.open()))
+    assert row["replay_failure"] != "stale"

@@ -1,4 +1,7 @@
-"""CLI ``gaitsim sweep top-speed``: the highest feasible speed of kaddar9 arm modes (bisection).
+"""CLI ``gaitsim sweep top-speed`` and ``gaitsim sweep reverdict``.
+
+``top-speed``: the highest feasible kaddar9 speed, by bisection; ``reverdict``: a cyclic sweep's
+checks and verdicts redone with the current code, its optima kept.
 
 One bisection (`gaitsim.app.top_speed.highest_speed`) per arm mode and spring, in parallel
 processes; the summary rows go to a CSV (written atomically), every point to its store
@@ -90,8 +93,27 @@ def _cmd(args: argparse.Namespace, out: IO[str]) -> int:
     return 0
 
 
+def _cmd_reverdict(args: argparse.Namespace, out: IO[str]) -> int:
+    from gaitsim.app import progress, reverdict
+
+    with progress.working(f"redoing the checks and verdicts of {args.sweep}"):
+        rows = reverdict.reverdict_sweep(args.sweep, workers=args.workers or 1)
+    held = sum(1 for r in rows if r.get("replay_passed"))
+    progress.verdict(
+        out, f"rewrote {args.sweep}: {len(rows)} points, {held} hold every check (computed torque)"
+    )
+    return 0
+
+
 def add_sweep(ssub: argparse._SubParsersAction) -> None:
-    """Adds ``top-speed`` to the ``sweep`` group."""
+    """Adds ``top-speed`` and ``reverdict`` to the ``sweep`` group."""
+    r = ssub.add_parser(
+        "reverdict",
+        help="redo a cyclic sweep's fine-grid checks and replay verdicts, keeping its optima",
+    )
+    r.add_argument("sweep", help="the sweep's CSV (its points in CSV.points/)")
+    limited_option(r, "--workers", "workers", None, "parallel processes (default: 1)")
+    r.set_defaults(func=_cmd_reverdict)
     p = ssub.add_parser(
         "top-speed",
         help="the highest feasible kaddar9 speed per arm mode, by bisection (Kaddar et al. §4)",

@@ -72,9 +72,30 @@ def cyclic_chains(
 
 #: The committed kaddar9 sweeps in ``results/`` and the parameters of their points (the
 #: README's ``gaitsim sweep cyclic`` commands): notebook 02 reads them in full mode with
-#: exactly these keys, and a test checks that every point is committed.
+#: exactly these keys, and a test checks that every point is committed. Bound and active arms
+#: every 0.2 m/s, passive arms (the costliest: their cyclic conditions are equalities) at four
+#: speeds; the k-scan densest around the first resonance of eq. (23), k = 8.1-8.3 N*m/rad for
+#: the optimum's T = 0.37 s.
 COMMITTED_SPEEDS = (0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.2)
-COMMITTED_KSCAN = (0.0, 1.0, 2.0, 3.0, 3.5, 3.75, 4.0, 4.25, 4.5, 5.0, 6.0, 8.0, 10.0)
+COMMITTED_PASSIVE_SPEEDS = (0.4, 1.0, 1.6, 2.2)
+COMMITTED_KSCAN = (
+    0.0,
+    1.0,
+    2.0,
+    3.0,
+    3.5,
+    3.75,
+    4.0,
+    4.25,
+    4.5,
+    6.0,
+    7.0,
+    7.5,
+    8.0,
+    8.5,
+    9.0,
+    10.0,
+)
 
 
 def committed_cyclic() -> dict[str, list[list[dict[str, Any]]]]:
@@ -82,11 +103,10 @@ def committed_cyclic() -> dict[str, list[list[dict[str, Any]]]]:
     base = {"mu": 0.7, "arm_limit_deg": 60.0, "maxiter": 200, "replay_steps": 10, "starts": 8}
     return {
         "kaddar9_cyclic_speed.csv": cyclic_chains(
-            ["bound", "active", "passive"], [0.0], list(COMMITTED_SPEEDS), **base
-        ),
-        "kaddar9_cyclic_spring.csv": cyclic_chains(
-            ["active", "passive"], [4.8], [1.0, 1.4], **base
-        ),
+            ["bound", "active"], [0.0], list(COMMITTED_SPEEDS), **base
+        )
+        + cyclic_chains(["passive"], [0.0], list(COMMITTED_PASSIVE_SPEEDS), **base),
+        "kaddar9_cyclic_spring.csv": cyclic_chains(["active"], [4.8], [1.0, 1.4], **base),
         "kaddar9_cyclic_kscan.csv": cyclic_chains(
             ["passive"], list(COMMITTED_KSCAN), [1.0], k_scan=True, **base
         ),

@@ -49,6 +49,7 @@ __all__ = [
     "run_point",
     "run_sweep",
     "load_rows",
+    "cyclic_verdicts",
     "solve_cyclic",
     "write_point",
 ]
@@ -235,23 +236,20 @@ def _cyclic_point(
         },  # fmt: skip
         "arm_period_s": None if period is None else float(period),
         "stride_over_To": None if period is None else 2.0 * float(prov.parameters["T"]) / period,
-        **pipelines.replay_verdict(traj, int(params.get("replay_steps", 10))),
-        # the same gait under the reference torques plus PD (replay.feedforward)
-        **pipelines.replay_verdict(
-            traj,
-            int(params.get("replay_steps", 10)),
-            controller="feedforward",
-            prefix="replay_ff",
-        ),
-        # and under the soft-contact whole-body QP (replay.wbc.SoftWholeBody)
-        **pipelines.replay_verdict(
-            traj,
-            int(params.get("replay_steps", 10)),
-            controller="wbc-soft",
-            prefix="replay_wbcs",
-        ),
+        **cyclic_verdicts(traj, int(params.get("replay_steps", 10))),
     }
     return row, {"arms": arms, "x": np.asarray(gait.x, float).tolist()}
+
+
+def cyclic_verdicts(traj: Any, steps: int) -> dict[str, Any]:
+    """The replay verdicts of a cyclic optimum under the three controllers (sweep-row fields)."""
+    return {
+        **pipelines.replay_verdict(traj, steps),
+        # the same gait under the reference torques plus PD (replay.feedforward)
+        **pipelines.replay_verdict(traj, steps, controller="feedforward", prefix="replay_ff"),
+        # and under the soft-contact whole-body QP (replay.wbc.SoftWholeBody)
+        **pipelines.replay_verdict(traj, steps, controller="wbc-soft", prefix="replay_wbcs"),
+    }
 
 
 GENERATORS: dict[str, Callable[[dict[str, Any], dict | None], tuple[dict[str, Any], dict]]] = {

@@ -438,11 +438,17 @@ def to_trajectory(gait: CyclicGait, *, refine: int = 10) -> GaitTrajectory:
     t[len(ds.t) :] = np.maximum(t[len(ds.t) :], ds.t[-1] + _SPLIT)
     t[-1] = ev.T  # the last sample ends the step
     n_ds, n_ss = len(ds.t), len(ss.t)
-    zeros = np.zeros(n_ds + n_ss)
+    # the flat foot's tangential force split in proportion to the normal ones: the heel and toe
+    # cones then hold exactly when the foot's cone (13) does (all of it on the heel made the
+    # per-point reference check fail wherever the heel unloads, as the ZMP nears the toe)
+    fss = ev.forces_ss
+    fz = fss[:, 1] + fss[:, 2]
+    share = np.where(np.abs(fz) > 1e-12, fss[:, 1] / np.where(np.abs(fz) > 1e-12, fz, 1.0), 1.0)
     forces = {
-        "left_heel": np.column_stack([np.r_[ev.forces_ds[:, 0], ev.forces_ss[:, 0]],
-                                      np.r_[ev.forces_ds[:, 1], ev.forces_ss[:, 1]]]),
-        "left_toe": np.column_stack([zeros, np.r_[np.zeros(n_ds), ev.forces_ss[:, 2]]]),
+        "left_heel": np.column_stack([np.r_[ev.forces_ds[:, 0], fss[:, 0] * share],
+                                      np.r_[ev.forces_ds[:, 1], fss[:, 1]]]),
+        "left_toe": np.column_stack([np.r_[np.zeros(n_ds), fss[:, 0] * (1.0 - share)],
+                                     np.r_[np.zeros(n_ds), fss[:, 2]]]),
         "right_toe": np.column_stack([np.r_[ev.forces_ds[:, 2], np.zeros(n_ss)],
                                       np.r_[ev.forces_ds[:, 3], np.zeros(n_ss)]]),
     }  # fmt: skip
