@@ -10,6 +10,7 @@ from typing import Any
 from gaitsim import limits
 
 __all__ = [
+    "d_max_option",
     "default_of",
     "executor_arguments",
     "limit_text",
@@ -88,6 +89,13 @@ def sweep_options(args: argparse.Namespace) -> dict[str, Any]:
         "resume": args.resume,
         "point_time_limit": getattr(args, "time_limit", None) or None,
     }
+
+
+def d_max_option(p: argparse.ArgumentParser) -> None:
+    """``--d-max``: the kaddar9 step-length bound of the cyclic optimiser (ours)."""
+    limited_option(
+        p, "--d-max", "d_max", 1.0, "upper bound of the step length d (ours, not the paper's)"
+    )
 
 
 def limited_option(

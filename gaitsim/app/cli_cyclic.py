@@ -20,6 +20,7 @@ import numpy as np
 from gaitsim import jsonio, pendulum
 from gaitsim.app import plans
 from gaitsim.app.cli_common import (
+    d_max_option,
     executor_arguments,
     limit_text,
     limited_option,
@@ -275,9 +276,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     limited_option(
         p, "--maxiter", "maxiter", 200, "SLSQP iterations (0: evaluate the initial guess only)"
     )
-    limited_option(
-        p, "--d-max", "d_max", 1.0, "upper bound of the step length d (ours, not the paper's)"
-    )
+    d_max_option(p)
 
 
 def add_generate(gsub: argparse._SubParsersAction) -> None:

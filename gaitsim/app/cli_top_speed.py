@@ -18,7 +18,7 @@ import io
 from pathlib import Path
 from typing import IO, Any
 
-from gaitsim.app.cli_common import limited_option
+from gaitsim.app.cli_common import d_max_option, limited_option
 from gaitsim.atomic import atomic_path
 from gaitsim.errors import ModelError
 
@@ -126,9 +126,7 @@ def add_sweep(ssub: argparse._SubParsersAction) -> None:
     limited_option(p, "--step", "speed", 0.1, "rise from --low by this until infeasible")
     limited_option(p, "--resolution", "speed", 0.01, "bisection resolution")
     limited_option(p, "--starts", "cyclic_starts", 8, "starts of the multi-start per speed")
-    limited_option(
-        p, "--d-max", "d_max", 1.0, "upper bound of the step length d (ours, not the paper's)"
-    )
+    d_max_option(p)
     limited_option(
         p, "--replay-steps", "replay_steps", 10, "MuJoCo replay steps per point (0: none)"
     )

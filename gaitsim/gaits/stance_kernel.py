@@ -196,6 +196,16 @@ def _norm(x):
 
 
 @numba.njit(cache=True)
+def _stage_state(K, a, y, h, s, out):
+    """``out = y + h * sum_j<s a[j] K[j]``: the state at which stage ``s`` is evaluated."""
+    for i in range(y.size):
+        acc = 0.0
+        for j in range(s):
+            acc += K[j, i] * a[j]
+        out[i] = y[i] + acc * h
+
+
+@numba.njit(cache=True)
 def _dense(ints, qpos, qvel, sxpos, passive, ctrl, work, K, F, y_old, y_new, t_old, h):
     """The extra stages and the interpolant ``F`` of one accepted step (scipy's order)."""
     qacc = np.empty(qpos.size)
@@ -205,11 +215,7 @@ def _dense(ints, qpos, qvel, sxpos, passive, ctrl, work, K, F, y_old, y_new, t_o
     ytmp = np.empty(size)
     for e in range(_A_EXTRA.shape[0]):
         s = first + e
-        for i in range(size):
-            acc = 0.0
-            for j in range(s):
-                acc += K[j, i] * _A_EXTRA[e, j]
-            ytmp[i] = y_old[i] + acc * h
+        _stage_state(K, _A_EXTRA[e], y_old, h, s, ytmp)
         _rhs(ints, qpos, qvel, sxpos, passive, ctrl, work, ytmp, K[s], qacc, lam)
     for i in range(size):
         dy = y_new[i] - y_old[i]
@@ -283,11 +289,7 @@ def dop853(ints, qpos, qvel, sxpos, passive, ctrl, work, y0, t0, t1, rtol, atol,
             h_abs = abs(h)
             K[0, :] = f
             for s in range(1, stages):
-                for i in range(size):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += K[j, i] * _A[s, j]
-                    ytmp[i] = y[i] + acc * h
+                _stage_state(K, _A[s], y, h, s, ytmp)
                 _rhs(ints, qpos, qvel, sxpos, passive, ctrl, work, ytmp, K[s], qacc, lam)
             y_new = np.empty(size)
             for i in range(size):
