@@ -44,6 +44,10 @@ def _cmd(args: argparse.Namespace, out: IO[str]) -> int:
         raise ModelError("--arms bound has no shoulder joints: --k needs --arms active or passive")
     output = Path(args.output)
     store = output.with_name(output.name + ".points")
+    from gaitsim.app import outputs
+
+    # an unusable output is refused before any point is solved
+    outputs.check_outputs({"-o/--output": output}, folders={"-o/--output (its points)": store})
     jobs = [
         {
             "arms": a,
