@@ -419,12 +419,14 @@ def test_ctrl_c_ends_a_generator_within_seconds_with_exit_130(tmp_path):
 def test_time_limit_ends_a_generator_with_exit_2(tmp_path, capsys):
     t0 = time.monotonic()
     err = refused(
-        ["--time-limit", 1, "generate", "ballistic", "-o", tmp_path / "g.npz"],
+        ["--time-limit", 1, "generate", "cyclic", "--arms", "bound", "-o", tmp_path / "g.npz"],
         capsys,
         "gaitsim generate ran past its time limit of 1 s",
     )
     assert "--time-limit" in err
-    assert time.monotonic() - t0 < 60  # the default job takes ~15 s: it was cut, not finished
+    # the default job (8 starts of SLSQP) takes ~40 s: it was cut, not finished (the ballistic
+    # generator of this test before now finishes in 0.3 s)
+    assert time.monotonic() - t0 < 20
     assert not (tmp_path / "g.npz").exists()
 
 
