@@ -111,20 +111,9 @@ def _reset(traj: GaitTrajectory, biped: models.Biped, spec: EventSpec, mu: float
         )
     except GaitsimError as exc:
         raise TrajectoryError(f"{field}: no admissible impulsive double support: {exc}") from None
-    data = {
-        "qvel_b": ds.qvel_b,
-        "qvel_minus": ds.qvel_minus,
-        "qvel_plus": ds.qvel_plus,
-        "qvel_a": ds.qvel_a,
-        "I_minus": ds.I_minus,
-        "I_plus": ds.I_plus,
-        f"impulse_{hind}": ds.impulse_R1_minus,
-        f"impulse_{landing}": ds.impulse_R2 + ds.impulse_R2_plus,
-        "ground_R1_minus": ds.impulse_R1_minus,
-        "ground_R2": ds.impulse_R2,
-        "ground_R2_plus": ds.impulse_R2_plus,
-    }
-    return Event(kind="impulsive_reset", t=float(traj.t[i]), contacts=(landing, hind), data=data)
+    return Event(
+        kind="impulsive_reset", t=float(traj.t[i]), contacts=(landing, hind), data=ds.event_data()
+    )
 
 
 def _impact(traj: GaitTrajectory, biped: models.Biped, spec: EventSpec) -> Event:

@@ -138,6 +138,26 @@ class DoubleSupportSolution:
     options: dict
     report: dict
 
+    def event_data(self) -> dict[str, np.ndarray]:
+        """The ``data`` of the trajectory's ``impulsive_reset`` event for this double support.
+
+        The four velocities, the joint impulses, the net impulse on each tip and the three
+        ground impulses.
+        """
+        return {
+            "qvel_b": self.qvel_b,
+            "qvel_minus": self.qvel_minus,
+            "qvel_plus": self.qvel_plus,
+            "qvel_a": self.qvel_a,
+            "I_minus": self.I_minus,
+            "I_plus": self.I_plus,
+            f"impulse_{self.hind_tip}": self.impulse_R1_minus,
+            f"impulse_{self.landing_tip}": self.impulse_R2 + self.impulse_R2_plus,
+            "ground_R1_minus": self.impulse_R1_minus,
+            "ground_R2": self.impulse_R2,
+            "ground_R2_plus": self.impulse_R2_plus,
+        }
+
 
 @dataclasses.dataclass(frozen=True)
 class _System:

@@ -268,13 +268,7 @@ def _add_import(sub: argparse._SubParsersAction) -> None:
         help="with --mjcf, both feet: left=... and right=..., each its sites (a point foot, or"
         " heel and toe points) or one sphere, capsule or box geom (its contact patch)",
     )
-    p.add_argument(
-        "--variant",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="variant option, repeatable",
-    )
+    _variant_option(p)
     p.add_argument(
         "--units",
         choices=["rad", "deg"],
@@ -314,6 +308,14 @@ def _add_import(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_import)
 
 
+def _variant_option(p: argparse.ArgumentParser) -> None:
+    """``--variant KEY=VALUE`` (repeatable): a model variant option."""
+    p.add_argument(
+        "--variant", action="append", default=[], metavar="KEY=VALUE",
+        help="variant option, repeatable",
+    )  # fmt: skip
+
+
 def _build_parser() -> argparse.ArgumentParser:
     """The ``gaitsim`` parser, built once per process (argparse parsers are reusable)."""
     parser = _Parser(
@@ -349,13 +351,7 @@ def _build_parser() -> argparse.ArgumentParser:
         help="list every model, or show one (default: %(default)s)",
     )
     p.add_argument("name", nargs="?", help="model id for 'show', e.g. aoustin7")
-    p.add_argument(
-        "--variant",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="variant option, repeatable",
-    )
+    _variant_option(p)
     p.set_defaults(func=_cmd_models)
     p = sub.add_parser(
         "demo",

@@ -297,12 +297,7 @@ def replay_arguments(p: argparse.ArgumentParser) -> None:
     def d(name: str):
         return default_of(ReplayOptions, name)
 
-    p.add_argument(
-        "--steps",
-        type=number("steps", kind=int),
-        default=d("steps"),
-        help=f"chained steps to replay, {limit_text('steps')} (default: %(default)s)",
-    )
+    limited_option(p, "--steps", "steps", d("steps"), "chained steps to replay")
     p.add_argument(
         "--reset",
         default=d("reset"),
@@ -352,24 +347,9 @@ def _generate_parser(gsub: argparse._SubParsersAction) -> None:
         choices=["winter", "printed", "decimal"],
         help="parameter set of aoustin7 (default: %(default)s)",
     )
-    p.add_argument(
-        "--L",
-        type=number("L"),
-        default=0.45,
-        help=f"half-step length, {limit_text('L')} (default: %(default)s)",
-    )
-    p.add_argument(
-        "--T",
-        type=number("T"),
-        default=0.5,
-        help=f"single-support duration, {limit_text('T')} (default: %(default)s)",
-    )
-    p.add_argument(
-        "--arm-amplitude",
-        type=number("arm_amplitude_deg"),
-        default=36.8,
-        help=f"arm amplitude a, {limit_text('arm_amplitude_deg')} (default: %(default)s)",
-    )
+    limited_option(p, "--L", "L", 0.45, "half-step length")
+    limited_option(p, "--T", "T", 0.5, "single-support duration")
+    limited_option(p, "--arm-amplitude", "arm_amplitude_deg", 36.8, "arm amplitude a")
     p.add_argument(
         "--branch",
         default="knee-forward",
@@ -386,12 +366,7 @@ def _generate_parser(gsub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--approach", action="store_true", help="the landing tip must approach the floor"
     )
-    p.add_argument(
-        "--starts",
-        type=number("starts", kind=int),
-        default=32,
-        help=f"local solves of the W minimisation, {limit_text('starts')} (default: %(default)s)",
-    )
+    limited_option(p, "--starts", "starts", 32, "local solves of the W minimisation")
     p.add_argument("-o", "--output", default="gait.npz", help="gait file (default: %(default)s)")
     p.set_defaults(func=_cmd_generate)
 
@@ -428,12 +403,7 @@ def _sweep_parsers(ssub: argparse._SubParsersAction) -> None:
         help=f"friction cone on the impulsive reactions, {limit_text('mu')} (default: none)",
     )
     p.add_argument("--approach", action="store_true", help="the landing tip approaches the floor")
-    p.add_argument(
-        "--starts",
-        type=number("starts", kind=int),
-        default=16,
-        help=f"local solves per point, {limit_text('starts')} (default: %(default)s)",
-    )
+    limited_option(p, "--starts", "starts", 16, "local solves per point")
     executor_arguments(p, default_output="curves.csv")
     p.set_defaults(func=_cmd_sweep)
     p = ssub.add_parser("arm-period", help="kaddar9 arm natural period versus shoulder spring k")

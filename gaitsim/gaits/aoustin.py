@@ -81,19 +81,7 @@ def gait_from_solutions(
         kind="impulsive_reset",
         t=step.T,
         contacts=(swing, stance),
-        data={
-            "qvel_b": ds.qvel_b,
-            "qvel_minus": ds.qvel_minus,
-            "qvel_plus": ds.qvel_plus,
-            "qvel_a": ds.qvel_a,
-            "I_minus": ds.I_minus,
-            "I_plus": ds.I_plus,
-            f"impulse_{stance}": ds.impulse_R1_minus,
-            f"impulse_{swing}": ds.impulse_R2 + ds.impulse_R2_plus,
-            "ground_R1_minus": ds.impulse_R1_minus,
-            "ground_R2": ds.impulse_R2,
-            "ground_R2_plus": ds.impulse_R2_plus,
-        },
+        data=ds.event_data(),  # the stance tip is the hind one
     )
     report = _report(step, ds)
     traj = GaitTrajectory(
