@@ -45,6 +45,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
+from collections.abc import Mapping
+from typing import Any
 
 import mujoco
 import numba
@@ -60,6 +62,7 @@ from gaitsim.models import Biped
 __all__ = [
     "DoubleSupportSolution",
     "Family",
+    "warm_point",
     "cross_check",
     "double_support_family",
     "impulse_work",
@@ -494,6 +497,48 @@ def _starts(
     return [p_feas] + list(pts[order[: max(starts - 1, 0)]]), radius
 
 
+#: the blocks of z a known solution gives (`warm_point`), by the key of its event data
+_WARM_BLOCKS = {
+    "qvel_minus": "qvel_minus",
+    "qvel_plus": "qvel_plus",
+    "I_minus": "I_minus",
+    "I_plus": "I_plus",
+    "R1_minus": "ground_R1_minus",
+    "R2": "ground_R2",
+    "R2_plus": "ground_R2_plus",
+}
+
+
+def warm_point(family: Family, known: Mapping[str, Any]) -> np.ndarray | None:
+    """The member p of ``family`` nearest (least squares in z) to a known solution's blocks.
+
+    ``known`` is the ``data`` of an ``impulsive_reset`` event (`DoubleSupportSolution.
+    event_data`), e.g. the reference's optimum at a nearby state; None when it has none of the
+    blocks (`_WARM_BLOCKS`).
+    """
+    blk = family.system.blocks
+    index = np.arange(family.z0.size)
+    rows, values = [], []
+    for block, key in _WARM_BLOCKS.items():
+        if key in known:
+            value = np.asarray(known[key], float).ravel()
+            if value.size != index[blk[block]].size:
+                continue
+            rows.append(index[blk[block]])
+            values.append(value)
+    if not rows:
+        return None
+    r = np.concatenate(rows)
+    p, *_ = np.linalg.lstsq(family.basis[r], np.concatenate(values) - family.z0[r], rcond=None)
+    return p
+
+
+@functools.cache
+def _pools() -> threadpoolctl.ThreadpoolController:
+    """The process's BLAS pools, found once (a scan of the loaded libraries costs ~3 ms)."""
+    return threadpoolctl.ThreadpoolController()
+
+
 def solve_double_support(
     biped: Biped,
     qpos: np.ndarray,
@@ -508,6 +553,7 @@ def solve_double_support(
     seed: int = 0,
     polish: int = _POLISH,
     samples: int = _SAMPLES,
+    warm: Mapping[str, Any] | None = None,
 ) -> DoubleSupportSolution:
     """Finds the impulsive double support of least work W, eqs (4)-(10).
 
@@ -525,6 +571,10 @@ def solve_double_support(
         seed: seed of the Sobol scrambling (deterministic results).
         polish: how many of the best local minima a derivative-free search refines.
         samples: size of the dense cover of the search box, rounded up to a power of 2.
+        warm: a known solution at a nearby state (the ``data`` of an ``impulsive_reset``
+            event, e.g. the reference's optimum when the replay solves its actual touchdown):
+            the first local solve starts from its nearest member (`warm_point`) instead of the
+            least-norm feasible point (the report says ``"warm": true``).
 
     Raises:
         ModelError: bad arguments, or no feasible impulsive control exists.
@@ -535,8 +585,11 @@ def solve_double_support(
     )
     p_feas = _feasible_point(fam)
     start_points, radius = _starts(fam, p_feas, starts, samples, seed)
+    p_warm = None if warm is None else warm_point(fam, warm)
+    if p_warm is not None:  # the known solution's member replaces the least-norm start
+        start_points[0] = p_warm
     results = []
-    with threadpoolctl.threadpool_limits(1):  # tiny dense problems: BLAS threads only contend
+    with _pools().limit(limits=1):  # tiny dense problems: BLAS threads only contend
         for p_start in start_points:
             p = _local(fam, p_start)
             if _feasible(fam, p)[0]:
@@ -564,6 +617,7 @@ def solve_double_support(
         "search_radius": radius,
         "best_p_norm_inf": float(np.max(np.abs(best_p))),
         "starts": len(start_points),
+        "warm": p_warm is not None,
         "feasible_local_minima": len(results),
         "best_W": best_w,
         "median_W": float(np.median(start_values)),

@@ -9,6 +9,7 @@ the paper's coordinates.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 from collections.abc import Callable, Mapping
@@ -423,7 +424,9 @@ def load_model(name: str | None = None, **variant: Any) -> Biped:
             and optionally ``sha256``, the content hash the file must still have.
 
     Returns:
-        A `Biped` holding a freshly compiled `mujoco.MjModel` of the scene. A user model's
+        A `Biped` holding its own `mujoco.MjModel` of the scene and its own spec: a bundled
+        model is compiled once per process and variant, and each call returns copies
+        (``mj_copyModel``, ``MjSpec.copy``), ~20 times faster than a compile. A user model's
         ``variant`` records ``path`` (absolute), ``sha256``, ``left`` and ``right``.
 
     Raises:
@@ -436,6 +439,18 @@ def load_model(name: str | None = None, **variant: Any) -> Biped:
         raise ModelError(f"load_model needs a model id or path=...; available: {model_names()}")
     entry = _entry(name)
     variant = _check_variant(name, entry, variant)
+    key = (name, tuple(sorted(variant.items())))
+    if key not in _BUILT:
+        _BUILT[key] = _build(name, entry, variant)
+    built = _BUILT[key]
+    return dataclasses.replace(built, model=copy.copy(built.model), spec=built.spec.copy())
+
+
+#: the bundled models compiled in this process, by (name, variant): `load_model` copies them
+_BUILT: dict[tuple, Biped] = {}
+
+
+def _build(name: str, entry: _Entry, variant: dict[str, Any]) -> Biped:
     spec, rows = _build_spec(name, variant)
     model = spec.compile()
     # welded arms have no coordinate: Kaddar's q keeps n + 1 angles, n = 6 with bound arms

@@ -143,6 +143,8 @@ class BatchBackend:
         """(copy, warning names) of the copies ``ids`` whose last step diverged."""
         out = []
         warning, qvel = self.batch.warning, self.fields["qvel"]
+        if not (warning[:, :, 0].any() or not np.isfinite(qvel).all()):
+            return out  # the usual case, tested over every copy at once
         for i in ids[np.any(warning[ids, :, 0] > 0, axis=1)]:
             out.append(
                 (int(i), [mujoco.mjtWarning(w).name for w in np.flatnonzero(warning[i, :, 0] > 0)])

@@ -101,13 +101,19 @@ class CopyResult:
 
 @dataclasses.dataclass(frozen=True)
 class BatchResult:
-    """The copies' results, in the order of the perturbations, and the batch's size and time."""
+    """The copies' results, in the order of the perturbations, and the batch's size and time.
+
+    ``torques`` (with ``log_torques``): per batched step, the copies stepped and the torques
+    they were stepped with, ((k,) copy indices, (k, nu)), in order, for each `mujoco.batch.Batch`
+    of ``chunk`` copies (an open-loop rerun of the same work, as `gaitsim bench` times it).
+    """
 
     copies: list[CopyResult]
     steps: int
     sim_steps: int
     wall_time: float
     nthread: int
+    torques: tuple | None = None
 
 
 def _check_args(perts, n, record, nthread, chunk, steps, trajectory) -> None:
@@ -141,6 +147,7 @@ def replay_batch(
     chunk: int = 512,
     control_every: int = 1,
     controller: str = "computed-torque",
+    log_torques: bool = False,
 ) -> BatchResult:
     """Replays one perturbed copy of ``trajectory`` per perturbation, all in one batch.
 
@@ -158,6 +165,7 @@ def replay_batch(
             size. The results do not depend on it; the speed does.
         control_every: control decimation (`replay.ReplayOptions.control_every`).
         controller: the controller of every copy (`replay.ReplayOptions.controller`).
+        log_torques: keep the torques of every step (`BatchResult.torques`).
 
     Returns:
         The `BatchResult`.
@@ -192,20 +200,28 @@ def replay_batch(
                 chunk=chunk,
                 control_every=control_every,
                 controller=controller,
+                log_torques=log_torques,
             )
             for lo in range(0, n, chunk)
         ]
+        torques = None
+        if log_torques:
+            torques = tuple(
+                tuple((ids + lo, u) for ids, u in part.torques[0])
+                for lo, part in zip(range(0, n, chunk), parts, strict=True)
+            )
         return BatchResult(
             copies=[c for part in parts for c in part.copies],
             steps=options.steps,
             sim_steps=sum(part.sim_steps for part in parts),
             wall_time=time.perf_counter() - wall0,
             nthread=parts[0].nthread,
+            torques=torques,
         )
-    return _run(trajectory, perts, options, record, int(nthread), wall0)
+    return _run(trajectory, perts, options, record, int(nthread), wall0, log_torques)
 
 
-def _run(trajectory, perts, options, record, nthread, wall0) -> BatchResult:
+def _run(trajectory, perts, options, record, nthread, wall0, log_torques) -> BatchResult:
     """One batch of copies through the engine."""
     nominal, _ = load_bipeds(trajectory, options.friction, None)
     mu = dynamics.floor_friction(nominal)
@@ -245,6 +261,8 @@ def _run(trajectory, perts, options, record, nthread, wall0) -> BatchResult:
         record=set(record),
         mu=mu,
     )
+    if log_torques:
+        engine.torque_log = []
     runs = engine.run()
     refs: dict[tuple, list] = {}
 
@@ -286,6 +304,7 @@ def _run(trajectory, perts, options, record, nthread, wall0) -> BatchResult:
         sim_steps=int(sum(r.samples for r in runs)),
         wall_time=time.perf_counter() - wall0,
         nthread=backend.batch.nthread,
+        torques=None if engine.torque_log is None else (tuple(engine.torque_log),),
     )
 
 

@@ -9,6 +9,11 @@ an MjData holding the copy's state, so a copy's run does not depend on the other
 
 The ``ideal`` reset writes the target velocity (`replay.reset.ideal_reset`); its impulses and
 work are solved after the run (`replay.reset.solve_reset`), off the stepping loop.
+
+A single replay under the compiled point-foot controller hands the passes no event test can act
+on (`Engine.quiet_window`) to one compiled loop (`replay.quiet.QuietStepping`): the same
+arithmetic in the same order, so the run is the same bit for bit (`COMPILED_PASSES` = False
+takes every pass in Python, for the tests that compare).
 """
 
 from __future__ import annotations
@@ -27,7 +32,10 @@ from replay.record import Recorder
 from replay.reset import ResetRecord, apply_impact, apply_reset, ideal_reset
 from replay.steps import StepInfo, touches
 
-__all__ = ["CopyRun", "Engine"]
+__all__ = ["COMPILED_PASSES", "CopyRun", "Engine"]
+
+#: hand a single replay's quiet passes to `replay.quiet.QuietStepping` (False: all in Python)
+COMPILED_PASSES = True
 
 _TOUCHDOWN_FRACTION = 0.5  # a touchdown counts only after this fraction of the step
 _LATE_FRACTION = 0.25  # a step whose touchdown is later than T (1 + this) has failed
@@ -123,6 +131,12 @@ class Engine:
         self._groups: list | None = None
         self.ctrl = np.zeros((n, nominal.nu))  # the torques held between controller calls
         self.since = np.zeros(n, int)  # physics steps since the copy's controller last ran
+        self.torque_log: list | None = None  # (copies, their torques) of each step, when kept
+        self.quiet = None
+        if COMPILED_PASSES:
+            from replay.quiet import QuietStepping
+
+            self.quiet = QuietStepping.make(self)
 
     def info(self, k: int) -> StepInfo:
         """Step k's reference (made once)."""
@@ -158,6 +172,10 @@ class Engine:
         """Steps every copy until it completes its steps or ends early."""
         be = self.backend
         while self._groups is not None or self.active.any():
+            if self.quiet is not None and self.active[0]:
+                self.quiet.run(self)
+                if not self.active[0]:
+                    break
             t_now = be.time()
             if not self.pushed_all:
                 self._pushes(t_now)
@@ -213,6 +231,31 @@ class Engine:
             self.pushed_all = bool(self.pushed.all())
             self.backend.forward(ids)
 
+    def quiet_window(self, i: int, kk: int, st: StepInfo) -> tuple[np.ndarray, ...]:
+        """Where copy ``i``'s passes in step ``kk`` are quiet (`replay.quiet`).
+
+        A quiet pass is one no test of `_pushes` or `_events` can act on, in a step without a
+        passive impact. Returns ``window`` (the step's start time, the time into the step from which
+        a test may fire, the fall height, the torque bound of `_control`), and the contact sites
+        whose touchdown test may fire once at or below the floor (a necessary condition of
+        `replay.steps.touches`) with the time into the step after which it is made.
+        """
+        stop = st.duration * (1 + _LATE_FRACTION)  # the late test
+        if st.landing is None:
+            stop = min(stop, st.duration - 0.5 * self.dt)  # the step ends on time
+        if not self.pushed[i] and self.k[i] == self.push_step[i]:
+            stop = min(stop, self.push_phase[i] * st.duration)
+        window = np.array([self.start[i], stop, self.fall_height, _CTRL_ABSURD])
+        if st.landing is None:
+            return window, np.zeros(0, np.intp), np.zeros(0)
+        watch = np.array([self.sid[st.landing]], np.intp)
+        return window, watch, np.array([_TOUCHDOWN_FRACTION * st.duration])
+
+    def diverged_at(self, i: int, names: list[str]) -> None:
+        """Ends copy ``i``'s run after a step that raised MuJoCo warnings ``names``."""
+        t = self.backend.time()[i]
+        self.end(i, f"MuJoCo diverged at t = {t:.4f} s: {names}", divergence=True)
+
     def _events(self, kk: int, g: np.ndarray, t_now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The fall, impact, touchdown, on-time and late tests of step ``kk``'s copies ``g``.
 
@@ -220,9 +263,9 @@ class Engine:
         """
         st, be = self.info(kk), self.backend
         tau = t_now[g] - self.start[g]
-        xpos = be.fields["site_xpos"][g]
-        z = {c: xpos[:, i, 2] for c, i in self.sid.items()}  # contact-point heights per copy
-        fall = xpos[:, self.hip, 2] < self.fall_height
+        height = be.fields["site_xpos"][g, :, 2]
+        z = {c: height[:, i] for c, i in self.sid.items()}  # contact-point heights per copy
+        fall = height[:, self.hip] < self.fall_height
         go = ~fall
         if fall.any():
             for i in g[fall]:
@@ -350,9 +393,10 @@ class Engine:
 
     def _step(self, ids: np.ndarray) -> None:
         be = self.backend
+        if self.torque_log is not None:
+            self.torque_log.append((ids.copy(), be.fields["ctrl"][ids].copy()))
         for i, msg in be.step(ids):
             self.end(i, f"MuJoCo raised at t = {be.time()[i]:.4f} s: {msg}", divergence=True)
         ids = ids[self.active[ids]]
-        t = be.time()
         for i, names in be.diverged(ids):
-            self.end(i, f"MuJoCo diverged at t = {t[i]:.4f} s: {names}", divergence=True)
+            self.diverged_at(i, names)

@@ -15,7 +15,16 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["single_support_torques"]
+from gaitsim import mjc
+
+__all__ = [
+    "QUIET_DIVERGED",
+    "QUIET_EVENT",
+    "QUIET_FULL",
+    "quiet_steps",
+    "reference_rows",
+    "single_support_torques",
+]
 
 
 @numba.njit(cache=True)
@@ -194,3 +203,91 @@ def reference_rows(table, ctrl, t_rel, s_ref, row, phase, qpos, tau, out_x, out_
             out_x[i, j] = (1 - w) * table[k, j] + w * table[k + 1, j]
         for j in range(ctrl.shape[1]):
             out_u[i, j] = (1 - w) * ctrl[k, j] + w * ctrl[k + 1, j]
+
+
+#: why `quiet_steps` returned
+QUIET_EVENT, QUIET_DIVERGED, QUIET_FULL = 0, 1, 2
+
+
+@numba.njit(cache=True)
+def quiet_steps(
+    ptrs, warn, warn_out, data_ctrl, mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com,
+    site_xpos, qpos, qvel, table, ctrl_ref, t_rel, s_ref, row, phase, where, act, unact, chain,
+    site, body, root, kp, kd, lo, hi, window, watch, watch_after, every, held, count, state,
+    qref, ctrl_rec, step_rec, step, x, u, raw, tau,
+):  # fmt: skip
+    """Steps one copy in MjData while no event test of `replay.engine` can fire.
+
+    Each pass is the engine's pass for a copy under this kernel's controller, in the same order
+    and arithmetic: the sample's state into ``state`` (``mj_getState``), the reference at its
+    clock (`reference_rows`), the torques (`single_support_torques`, clipped to ``lo``/``hi``,
+    or the ``held`` ones between controller calls when ``every`` > 1) into ``data_ctrl`` and the
+    record, then ``mj_step2``, the warning test and ``mj_step1``. It returns before a pass whose
+    state an event test could act on: a time into the step ``tau`` at or past ``window[1]``,
+    the hip below ``window[2]``, a watched site at or below the floor after its
+    ``watch_after``, or torques beyond ``window[3]`` (NaN included); the engine then takes
+    that pass itself. ``ptrs`` holds (mjModel*, mjData*, the hip site, the state
+    signature); ``window[0]`` is the step's start time; ``count`` the controller calls since
+    it last ran, the clipped calls, the samples and the record's size (updated in place).
+
+    Returns `QUIET_EVENT`, `QUIET_DIVERGED` (after a step that raised a MuJoCo warning or made
+    ``qvel`` non-finite; the warnings in ``warn_out``) or `QUIET_FULL` (the record is full).
+    """
+    m, d, hip, sig = ptrs[0], ptrs[1], ptrs[2], np.int32(ptrs[3])
+    nstate = state.shape[1]
+    base = state.ctypes.data
+    nq, nu = qpos.shape[1], data_ctrl.size
+    start, t_stop, fall, absurd = window[0], window[1], window[2], window[3]
+    while True:
+        size = count[3]
+        if size == state.shape[0]:
+            return QUIET_FULL
+        mjc.get_state(m, d, base + 8 * nstate * size, sig)
+        tau[0] = state[size, 0] - start
+        if tau[0] >= t_stop or site_xpos[0, hip, 2] < fall:
+            return QUIET_EVENT
+        for j in range(watch.size):
+            if tau[0] > watch_after[j] and site_xpos[0, watch[j], 2] <= 0.0:
+                return QUIET_EVENT
+        reference_rows(table, ctrl_ref, t_rel, s_ref, row, phase, qpos, tau, x, u)
+        fresh = every == 1 or count[0] % every == 0
+        clipped = False
+        if fresh:
+            single_support_torques(
+                mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos,
+                qvel, x[:, :nq], x[:, nq : 2 * nq], x[:, 2 * nq :], where, act, unact, chain,
+                site, body, root, kp, kd, row, phase, raw,
+            )  # fmt: skip
+            for k in range(nu):
+                v = raw[0, k]
+                c = min(max(v, lo[k]), hi[k]) if v == v else v
+                if not abs(c) <= absurd:
+                    return QUIET_EVENT
+                clipped = clipped or c != v
+                u[0, k] = c
+        else:
+            for k in range(nu):
+                u[0, k] = held[k]
+        for k in range(nu):
+            held[k] = u[0, k]
+            data_ctrl[k] = u[0, k]
+            ctrl_rec[size, k] = u[0, k]
+        for j in range(nq):
+            qref[size, j] = x[0, j]
+        step_rec[size] = step
+        count[0] += 1
+        count[1] += 1 if clipped else 0
+        count[2] += 1
+        count[3] = size + 1
+        mjc.step2(m, d)
+        bad = False
+        for w in range(warn.size):
+            warn_out[w] = warn[w]
+            bad = bad or warn[w] > 0
+        if not bad:
+            for j in range(qvel.shape[1]):
+                if not np.isfinite(qvel[0, j]):
+                    bad = True
+        mjc.step1(m, d)
+        if bad:
+            return QUIET_DIVERGED

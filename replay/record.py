@@ -39,13 +39,17 @@ class Recorder:
     def next_row(self) -> int:
         """The index of a new sample (its state row is to be filled by the caller)."""
         if self.size == self.step.size:
-            for name in ("state", "qref", "ctrl", "step"):
-                old = getattr(self, name)
-                new = np.empty((2 * old.shape[0], *old.shape[1:]), old.dtype)
-                new[: old.shape[0]] = old
-                setattr(self, name, new)
+            self.grow()
         self.size += 1
         return self.size - 1
+
+    def grow(self) -> None:
+        """Doubles the capacity, keeping the samples."""
+        for name in ("state", "qref", "ctrl", "step"):
+            old = getattr(self, name)
+            new = np.empty((2 * old.shape[0], *old.shape[1:]), old.dtype)
+            new[: old.shape[0]] = old
+            setattr(self, name, new)
 
     def trimmed(self, name: str) -> np.ndarray:
         """The recorded samples of array ``name``."""

@@ -53,6 +53,8 @@ class ResetRecord:
         detail: why not, when infeasible.
         hind: the contact site that takes off.
         landing: the contact site that lands.
+        reference: the reference event's data (its optimum: the warm start of the least-work
+            solve, `gaitsim.impulsive.solve_double_support`); not in the report.
     """
 
     step: int
@@ -75,10 +77,12 @@ class ResetRecord:
     detail: str = ""
     hind: str = ""
     landing: str = ""
+    reference: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     def to_json(self) -> dict:
         """Returns the record as JSON data (`gaitsim.jsonio`: arrays as lists, NaN as None)."""
-        return jsonio.to_jsonable({f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+        fields = [f.name for f in dataclasses.fields(self) if f.name != "reference"]
+        return jsonio.to_jsonable({name: getattr(self, name) for name in fields})
 
 
 def target_velocity(
@@ -135,6 +139,7 @@ def apply_reset(
             mu=mu,
             starts=starts,
             polish=1,
+            warm=event_data,
         )
         i_minus, i_plus, w = ds.I_minus, ds.I_plus, ds.W
         ground = {
@@ -193,6 +198,7 @@ def apply_reset(
         detail=detail,
         hind=hind,
         landing=landing,
+        reference=dict(event_data),
     )
 
 
@@ -239,6 +245,7 @@ def ideal_reset(
         feasible=True,
         hind=hind,
         landing=landing,
+        reference=dict(event_data),
     )
 
 
@@ -246,8 +253,9 @@ def solve_reset(biped: Biped, record: ResetRecord, *, mu: float | None, starts: 
     """The record of an `ideal_reset` with the impulses of least work solved (after the run).
 
     The solve is `gaitsim.impulsive.solve_double_support` at the record's configuration, from its
-    measured velocity to its target, as `apply_reset` runs it in the loop: the same impulses, W
-    and feasibility.
+    measured velocity to its target, warm-started from the reference event's optimum
+    (``record.reference``), as `apply_reset` runs it in the loop: the same impulses, W and
+    feasibility.
     """
     try:
         ds = impulsive.solve_double_support(
@@ -260,6 +268,7 @@ def solve_reset(biped: Biped, record: ResetRecord, *, mu: float | None, starts: 
             mu=mu,
             starts=starts,
             polish=1,
+            warm=record.reference,
         )
     except GaitsimError as exc:
         zeros = np.zeros(biped.nu)

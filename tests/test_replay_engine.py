@@ -122,3 +122,79 @@ def test_control_every_one_is_the_plain_replay_and_n_holds_the_torques(ballistic
     assert two.steps_completed == 1
     with pytest.raises(TrajectoryError, match="control_every must be an integer >= 1, got 0"):
         replay.replay(traj, steps=1, control_every=0)
+
+
+_RUNS = {
+    "nominal": {},
+    "noisy": {"perturbation": Perturbation(qpos_noise=0.01, qvel_noise=0.05, seed=3)},
+    "pushed": {"perturbation": Perturbation(push_impulse=8.0, push_step=1, push_phase=0.4)},
+    "late": {"perturbation": Perturbation(push_impulse=-30.0, push_step=0, push_phase=0.3)},
+    "diverges": {"perturbation": Perturbation(push_impulse=-60.0, push_step=0, push_phase=0.3)},
+    "clipped": {"perturbation": Perturbation(torque_limit=20.0)},
+    "decimated": {"control_every": 3},
+    "time clock": {"clock": "time"},
+}
+
+
+@pytest.mark.parametrize("name", list(_RUNS))
+def test_compiled_passes_are_the_python_passes_bit_for_bit(ballistic_gait, monkeypatch, name):
+    """The single replay's quiet passes in the compiled loop (`replay.quiet`) give the run that
+    the engine's Python passes give: every recorded array, event and check."""
+    from replay import engine
+
+    traj = ballistic_gait.trajectory
+    runs = []
+    for compiled in (True, False):
+        monkeypatch.setattr(engine, "COMPILED_PASSES", compiled)
+        runs.append(replay.replay(traj, steps=3, **_RUNS[name]))
+    fast, slow = runs
+    for field in ("t", "qpos", "qvel", "qpos_ref", "ctrl", "step", "com", "zmp"):
+        a, b = getattr(fast, field), getattr(slow, field)
+        if isinstance(a, dict):
+            assert a.keys() == b.keys(), field
+            assert all(np.array_equal(a[k], b[k], equal_nan=True) for k in a), field
+        else:
+            assert np.array_equal(a, b), field
+    assert fast.t.size > 100
+    assert (fast.steps_completed, fast.fell, fast.failure, fast.clipped_steps) == (
+        slow.steps_completed, slow.fell, slow.failure, slow.clipped_steps,
+    )  # fmt: skip
+    assert _check_rows(fast.checks) == _check_rows(slow.checks)
+    assert [r.qvel_after.tolist() for r in fast.resets] == [
+        r.qvel_after.tolist() for r in slow.resets
+    ]
+    if name == "late":
+        assert fast.fell and fast.failure.startswith("missed touchdown")
+    if name == "diverges":
+        assert fast.fell and fast.failure.startswith("controller torques diverged")
+    if name == "clipped":
+        assert fast.clipped_steps > 0
+
+
+def test_the_reference_optimum_is_the_warm_start_of_the_reset_solve(ballistic_gait):
+    """At the reference's own touchdown its optimum is a member of the family (to rounding),
+    and the replay's after-run solves, warm-started from it, reach the W of the cold solve."""
+    from gaitsim import impulsive
+
+    traj = ballistic_gait.trajectory
+    biped = models.load_model(traj.model, **traj.variant)
+    mu = dynamics.floor_friction(biped)
+    (ev,) = [e for e in traj.events if e.kind == "impulsive_reset"]
+    data = ev.data
+    hind, landing = [c for c in ev.contacts if c != ev.contacts[0]][0], ev.contacts[0]
+    q_ev = traj.qpos[np.searchsorted(traj.t, ev.t)]
+    fam = impulsive.double_support_family(
+        biped, q_ev, data["qvel_b"], data["qvel_a"], hind=hind, landing=landing, mu=mu
+    )
+    z = fam.z(impulsive.warm_point(fam, data))
+    blk = fam.system.blocks
+    for block, key in (("I_minus", "I_minus"), ("I_plus", "I_plus"), ("R2", "ground_R2")):
+        np.testing.assert_allclose(z[blk[block]], data[key], rtol=0, atol=1e-8)
+    res = replay.replay(traj, steps=2)
+    for r in res.resets:
+        kw = {"hind": r.hind, "landing": r.landing, "mu": mu, "starts": 2, "polish": 1}
+        args = (biped, r.qpos_after, r.qvel_before, r.qvel_target)
+        warm = impulsive.solve_double_support(*args, **kw, warm=r.reference)
+        cold = impulsive.solve_double_support(*args, **kw)
+        assert warm.report["warm"] and not cold.report["warm"]
+        assert warm.W == r.W and warm.W <= cold.W * (1 + 1e-9)

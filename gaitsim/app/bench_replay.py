@@ -7,8 +7,11 @@
   The analysis after the run (derived arrays, the resets' least-work solves, every check) is
   timed apart (``replay_analysis_s``).
 * ``batch``: `replay.batch.replay_batch` of 512 noisy copies against raw ``mujoco.batch``
-  stepping of the same copies from the same initial states, with copy 0's recorded ``ctrl``
-  applied to every copy, on the machine's cores: ``batch_ratio``.
+  stepping of the same copies from the same initial states, each with its own torques of the
+  replay (``log_torques``: the same copies, steps and torques, open loop), on the machine's
+  cores: ``batch_ratio`` = raw wall time / replay wall time. (It used to apply copy 0's torques
+  to every copy, whose perturbed copies then fell through the floor into contact-free steps
+  ~3 times cheaper than the replay's.)
 * ``validate``: `gaitsim.app.pipelines.validate` of the demo gait for 10 steps with its
   ``.rrd`` and video (``validate_seconds``), and the frames per second of its video
   (``render_fps``: frames over the rendering and encoding time).
@@ -110,22 +113,23 @@ def batch_figures(trajectory, repeats: int, copies: int = 512) -> dict[str, Any]
         mujoco.mj_getState(m, d, states[i], _STATE)
     walls, raws, steps = [], [], 0
     for _ in range(repeats):
-        out = replay_batch(trajectory, perts, steps=2, record=[0], nthread=threads)
+        out = replay_batch(
+            trajectory, perts, steps=2, record=[0], nthread=threads, log_torques=True
+        )
         walls.append(out.wall_time)
         steps = out.sim_steps
-        ctrl = out.copies[0].ctrl
-        calls = int(round(steps / copies))
+        ((log),) = out.torques  # one batch of 512
         raw = mujoco.batch.Batch(m, nsim=copies, nthread=threads, persistent=True)
         raw.state[:] = states
         bound = raw.bind("ctrl")
         t0 = time.perf_counter()
-        for c in range(calls):
-            bound[:] = ctrl[min(c, len(ctrl) - 1)]
-            raw.step()
+        for ids, u in log:  # the same copies, steps and torques, open loop
+            bound[ids] = u
+            raw.step(ids)
         raws.append(time.perf_counter() - t0)
     wall, raw_s = statistics.median(walls), statistics.median(raws)
     return {
-        "batch_ratio": (steps / wall) / (copies * calls / raw_s),
+        "batch_ratio": raw_s / wall,
         "batch_copies": copies,
         "batch_sim_steps": int(steps),
         "batch_wall_s": wall,

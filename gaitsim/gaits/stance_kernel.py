@@ -5,8 +5,8 @@ MuJoCo's work; the rest is the Python and numpy overhead of a 14-state right-han
 scipy's `solve_ivp` adds ~14 us a call. Here the same right-hand side calls the same MuJoCo C
 functions (``mj_kinematics``, ``mj_comPos``, ``mj_jacSite``, ``mj_crb``, ``mj_factorM``,
 ``mj_comVel``, ``mj_rne``, ``mj_passive``, ``mj_jacDot``, ``mj_solveM``) on the same
-``mjModel``/``mjData`` from numba-compiled code, resolved by symbol in MuJoCo's own shared
-library (no C compiler; the machine code is cached next to this module), and `dop853` is
+``mjModel``/``mjData`` from numba-compiled code, resolved by symbol in MuJoCo's own shared library
+(`gaitsim.mjc`; no C compiler; the machine code is cached next to this module), and `dop853` is
 scipy's DOP853 step for step: the tableau of ``scipy.integrate._ivp.dop853_coefficients``, the
 initial step of ``select_initial_step``, the error norm and the step-size control of
 ``RungeKutta._step_impl``. The results agree with scipy's to rounding (the tests compare).
@@ -19,36 +19,18 @@ The arrays passed in are views of the `mujoco.MjData` fields (the kernels write 
 
 from __future__ import annotations
 
-import glob
-import os
-
-import llvmlite.binding
 import mujoco
 import numba
 import numpy as np
-from numba import types
 from scipy.integrate._ivp import dop853_coefficients as _dop
+
+from gaitsim import mjc
 
 __all__ = ["Context", "accel", "dop853", "rk4"]
 
-_LIB = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))
-if not _LIB:  # pragma: no cover - every Linux wheel ships it
-    raise ImportError("MuJoCo's shared library (libmujoco.so) was not found")
-llvmlite.binding.load_library_permanently(_LIB[0])
-
-_P = types.intp  # pointers travel as integers (same register class in the C ABI)
-_I = types.int32
-_mm = types.void(_P, _P)  # f(const mjModel*, mjData*)
-_kinematics = types.ExternalFunction("mj_kinematics", _mm)
-_com_pos = types.ExternalFunction("mj_comPos", _mm)
-_crb = types.ExternalFunction("mj_crb", _mm)
-_factor_m = types.ExternalFunction("mj_factorM", _mm)
-_com_vel = types.ExternalFunction("mj_comVel", _mm)
-_passive = types.ExternalFunction("mj_passive", _mm)
-_rne = types.ExternalFunction("mj_rne", types.void(_P, _P, _I, _P))
-_jac_site = types.ExternalFunction("mj_jacSite", types.void(_P, _P, _P, _P, _I))
-_jac_dot = types.ExternalFunction("mj_jacDot", types.void(_P, _P, _P, _P, _P, _I))
-_solve_m = types.ExternalFunction("mj_solveM", types.void(_P, _P, _P, _P, _I))
+_kinematics, _com_pos, _crb, _factor_m = mjc.kinematics, mjc.com_pos, mjc.crb, mjc.factor_m
+_com_vel, _passive, _rne, _jac_site = mjc.com_vel, mjc.passive, mjc.rne, mjc.jac_site
+_jac_dot, _solve_m = mjc.jac_dot, mjc.solve_m
 
 _N_STAGES = _dop.N_STAGES
 _A = np.ascontiguousarray(_dop.A[:_N_STAGES, :_N_STAGES], dtype=float)
