@@ -55,6 +55,12 @@ class SingleBackend:
     def store(self, i: int, data: mujoco.MjData) -> None:
         """Writes an edited copy back (nothing to do: `load` returned the copy itself)."""
 
+    def state_of(self, i: int) -> np.ndarray:
+        """Copy ``i``'s integration state, (1, nstate)."""
+        out = np.empty((1, mujoco.mj_stateSize(self.model, _STATE)))
+        mujoco.mj_getState(self.model, self.data, out[0], _STATE)
+        return out
+
     def forward(self, ids: np.ndarray) -> None:
         """Position and velocity stages of the copies ``ids`` after edits."""
         mujoco.mj_forward(self.model, self.data)
@@ -120,6 +126,10 @@ class BatchBackend:
     def store(self, i: int, data: mujoco.MjData) -> None:
         """Writes an edited copy back into the batch."""
         mujoco.mj_getState(self._models[i], data, self._state[i], _STATE)
+
+    def state_of(self, i: int) -> np.ndarray:
+        """Copy ``i``'s integration state, (1, nstate)."""
+        return np.array(self._state[i : i + 1])
 
     def forward(self, ids: np.ndarray) -> None:
         """Position and velocity stages of the copies ``ids`` after edits."""

@@ -103,9 +103,12 @@ class CopyResult:
 class BatchResult:
     """The copies' results, in the order of the perturbations, and the batch's size and time.
 
-    ``torques`` (with ``log_torques``): per batched step, the copies stepped and the torques
-    they were stepped with, ((k,) copy indices, (k, nu)), in order, for each `mujoco.batch.Batch`
-    of ``chunk`` copies (an open-loop rerun of the same work, as `gaitsim bench` times it).
+    ``inputs`` (with ``log_inputs``): for each `mujoco.batch.Batch` of ``chunk`` copies, what
+    its copies were given, in order: ``("ctrl", copies (k,), torques (k, nu))`` for each
+    batched step (the copies stepped and their torques) and ``("state", (i,), state (1,
+    nstate))`` for each state the engine wrote (a push, an impact, a reset; MuJoCo's
+    ``mjSTATE_INTEGRATION``). Replayed open loop on the same initial states, they are the same
+    work without the controller and the event logic (`gaitsim bench` times it so).
     """
 
     copies: list[CopyResult]
@@ -113,7 +116,7 @@ class BatchResult:
     sim_steps: int
     wall_time: float
     nthread: int
-    torques: tuple | None = None
+    inputs: tuple | None = None
 
 
 def _check_args(perts, n, record, nthread, chunk, steps, trajectory) -> None:
@@ -147,7 +150,7 @@ def replay_batch(
     chunk: int = 512,
     control_every: int = 1,
     controller: str = "computed-torque",
-    log_torques: bool = False,
+    log_inputs: bool = False,
 ) -> BatchResult:
     """Replays one perturbed copy of ``trajectory`` per perturbation, all in one batch.
 
@@ -165,7 +168,7 @@ def replay_batch(
             size. The results do not depend on it; the speed does.
         control_every: control decimation (`replay.ReplayOptions.control_every`).
         controller: the controller of every copy (`replay.ReplayOptions.controller`).
-        log_torques: keep the torques of every step (`BatchResult.torques`).
+        log_inputs: keep what the copies were given (`BatchResult.inputs`).
 
     Returns:
         The `BatchResult`.
@@ -200,14 +203,14 @@ def replay_batch(
                 chunk=chunk,
                 control_every=control_every,
                 controller=controller,
-                log_torques=log_torques,
+                log_inputs=log_inputs,
             )
             for lo in range(0, n, chunk)
         ]
-        torques = None
-        if log_torques:
-            torques = tuple(
-                tuple((ids + lo, u) for ids, u in part.torques[0])
+        inputs = None
+        if log_inputs:  # one log per batch, with the copies numbered as in `perturbations`
+            inputs = tuple(
+                tuple((kind, ids + lo, v) for kind, ids, v in part.inputs[0])
                 for lo, part in zip(range(0, n, chunk), parts, strict=True)
             )
         return BatchResult(
@@ -216,12 +219,12 @@ def replay_batch(
             sim_steps=sum(part.sim_steps for part in parts),
             wall_time=time.perf_counter() - wall0,
             nthread=parts[0].nthread,
-            torques=torques,
+            inputs=inputs,
         )
-    return _run(trajectory, perts, options, record, int(nthread), wall0, log_torques)
+    return _run(trajectory, perts, options, record, int(nthread), wall0, log_inputs)
 
 
-def _run(trajectory, perts, options, record, nthread, wall0, log_torques) -> BatchResult:
+def _run(trajectory, perts, options, record, nthread, wall0, log_inputs) -> BatchResult:
     """One batch of copies through the engine."""
     nominal, _ = load_bipeds(trajectory, options.friction, None)
     mu = dynamics.floor_friction(nominal)
@@ -261,8 +264,8 @@ def _run(trajectory, perts, options, record, nthread, wall0, log_torques) -> Bat
         record=set(record),
         mu=mu,
     )
-    if log_torques:
-        engine.torque_log = []
+    if log_inputs:
+        engine.input_log = []
     runs = engine.run()
     refs: dict[tuple, list] = {}
 
@@ -304,7 +307,7 @@ def _run(trajectory, perts, options, record, nthread, wall0, log_torques) -> Bat
         sim_steps=int(sum(r.samples for r in runs)),
         wall_time=time.perf_counter() - wall0,
         nthread=backend.batch.nthread,
-        torques=None if engine.torque_log is None else (tuple(engine.torque_log),),
+        inputs=None if engine.input_log is None else (tuple(engine.input_log),),
     )
 
 

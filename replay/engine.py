@@ -131,7 +131,7 @@ class Engine:
         self._groups: list | None = None
         self.ctrl = np.zeros((n, nominal.nu))  # the torques held between controller calls
         self.since = np.zeros(n, int)  # physics steps since the copy's controller last ran
-        self.torque_log: list | None = None  # (copies, their torques) of each step, when kept
+        self.input_log: list | None = None  # what the copies were given, when kept (`_step`)
         self.quiet = None
         if COMPILED_PASSES:
             from replay.quiet import QuietStepping
@@ -225,7 +225,7 @@ class Engine:
         for i in ids:
             d = self.backend.load(i)
             apply_push(self.sims[i], d, self.perts[i].push_impulse)
-            self.backend.store(i, d)
+            self._store(i, d)
         if ids.size:
             self.pushed[ids] = True
             self.pushed_all = bool(self.pushed.all())
@@ -285,7 +285,7 @@ class Engine:
                     landing=imp.landing,
                     hind=imp.hind,
                 )
-                be.store(i, d)
+                self._store(i, d)
                 self.runs[i].resets.append(rec)
                 self.impacted[i] = True
                 self.start[i] = t_now[i] - imp.resume()  # the reference resumes after it
@@ -348,7 +348,7 @@ class Engine:
         except (GaitsimError, np.linalg.LinAlgError) as exc:
             self.end(i, f"impulsive reset failed at step {kk}: {exc}", divergence=True)
             return False
-        self.backend.store(i, d)
+        self._store(i, d)
         run.resets.append(rec)
         self._next_step(i, t if opts.reset == "ideal" else float(d.time))
         return True
@@ -391,10 +391,16 @@ class Engine:
                 rec.held.append(held[j])
         return g
 
+    def _store(self, i: int, d) -> None:
+        """Writes copy ``i``'s edited state back (a push, an impact, a reset), and logs it."""
+        self.backend.store(i, d)
+        if self.input_log is not None:
+            self.input_log.append(("state", np.array([i]), self.backend.state_of(i)))
+
     def _step(self, ids: np.ndarray) -> None:
         be = self.backend
-        if self.torque_log is not None:
-            self.torque_log.append((ids.copy(), be.fields["ctrl"][ids].copy()))
+        if self.input_log is not None:  # the copies stepped and their torques
+            self.input_log.append(("ctrl", ids.copy(), be.fields["ctrl"][ids].copy()))
         for i, msg in be.step(ids):
             self.end(i, f"MuJoCo raised at t = {be.time()[i]:.4f} s: {msg}", divergence=True)
         ids = ids[self.active[ids]]

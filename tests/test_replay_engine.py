@@ -198,3 +198,41 @@ def test_the_reference_optimum_is_the_warm_start_of_the_reset_solve(ballistic_ga
         cold = impulsive.solve_double_support(*args, **kw)
         assert warm.report["warm"] and not cold.report["warm"]
         assert warm.W == r.W and warm.W <= cold.W * (1 + 1e-9)
+
+
+def test_the_logged_inputs_replayed_open_loop_give_every_sample_bit_for_bit(ballistic_gait):
+    """`replay_batch(log_inputs=True)` logs all the copies were given: raw ``mujoco.batch``
+    stepping of those torques and state writes from the same initial states passes through
+    every recorded sample exactly (the work `gaitsim bench` times as the raw baseline)."""
+    import mujoco.batch
+
+    from replay import sim
+
+    traj = ballistic_gait.trajectory
+    perts = [Perturbation(qpos_noise=0.005, qvel_noise=0.02, seed=i) for i in range(3)]
+    perts.append(Perturbation(push_impulse=-30.0, push_step=0, push_phase=0.3))  # it fails
+    out = replay_batch(traj, perts, steps=2, record=range(4), nthread=2, log_inputs=True)
+    biped, _ = sim.load_bipeds(traj, None, None)
+    m = biped.model
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    raw = mujoco.batch.Batch(m, nsim=4, nthread=2, persistent=True)
+    d = mujoco.MjData(m)
+    for i, p in enumerate(perts):
+        sim.initial_state(traj, biped, d, p)
+        mujoco.mj_getState(m, d, raw.state[i], spec)
+    ctrl, qpos = raw.bind("ctrl"), raw.bind("qpos")
+    seen: list[list] = [[] for _ in perts]
+    (log,) = out.inputs
+    kinds = {kind for kind, _, _ in log}
+    for kind, ids, value in log:
+        if kind == "ctrl":
+            for i in ids:
+                seen[i].append(qpos[i].copy())
+            ctrl[ids] = value
+            raw.step(ids)
+        else:
+            raw.state[ids] = value
+    assert kinds == {"ctrl", "state"}
+    for rows, copy in zip(seen, out.copies, strict=True):
+        assert np.array_equal(np.array(rows), copy.qpos)
+    assert not out.copies[3].survived and out.copies[0].survived

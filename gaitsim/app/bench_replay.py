@@ -7,11 +7,12 @@
   The analysis after the run (derived arrays, the resets' least-work solves, every check) is
   timed apart (``replay_analysis_s``).
 * ``batch``: `replay.batch.replay_batch` of 512 noisy copies against raw ``mujoco.batch``
-  stepping of the same copies from the same initial states, each with its own torques of the
-  replay (``log_torques``: the same copies, steps and torques, open loop), on the machine's
-  cores: ``batch_ratio`` = raw wall time / replay wall time. (It used to apply copy 0's torques
-  to every copy, whose perturbed copies then fell through the floor into contact-free steps
-  ~3 times cheaper than the replay's.)
+  stepping of the same copies from the same initial states given what the replay gave them
+  (``log_inputs``: the same steps of the same copies with their own torques, and the states
+  the replay wrote at pushes and resets, open loop), on the machine's cores: ``batch_ratio`` =
+  raw wall time / replay wall time. (It used to apply copy 0's torques to every copy without
+  the resets: the copies then left the gait and fell through the floor into contact-free steps
+  ~2-3 times cheaper than the replay's.)
 * ``validate``: `gaitsim.app.pipelines.validate` of the demo gait for 10 steps with its
   ``.rrd`` and video (``validate_seconds``), and the frames per second of its video
   (``render_fps``: frames over the rendering and encoding time).
@@ -113,19 +114,20 @@ def batch_figures(trajectory, repeats: int, copies: int = 512) -> dict[str, Any]
         mujoco.mj_getState(m, d, states[i], _STATE)
     walls, raws, steps = [], [], 0
     for _ in range(repeats):
-        out = replay_batch(
-            trajectory, perts, steps=2, record=[0], nthread=threads, log_torques=True
-        )
+        out = replay_batch(trajectory, perts, steps=2, record=[0], nthread=threads, log_inputs=True)
         walls.append(out.wall_time)
         steps = out.sim_steps
-        ((log),) = out.torques  # one batch of 512
+        (log,) = out.inputs  # one batch of 512
         raw = mujoco.batch.Batch(m, nsim=copies, nthread=threads, persistent=True)
         raw.state[:] = states
         bound = raw.bind("ctrl")
         t0 = time.perf_counter()
-        for ids, u in log:  # the same copies, steps and torques, open loop
-            bound[ids] = u
-            raw.step(ids)
+        for kind, ids, value in log:  # the same steps, torques and state writes, open loop
+            if kind == "ctrl":
+                bound[ids] = value
+                raw.step(ids)
+            else:
+                raw.state[ids] = value
         raws.append(time.perf_counter() - t0)
     wall, raw_s = statistics.median(walls), statistics.median(raws)
     return {
