@@ -124,7 +124,10 @@ class _WholeBody:
         self.weights = weights or default_weights()
         self.act = np.asarray(biped.actuated_dofs)
         self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
-        self.base = np.array([biped.root_index(r) for r in ("x", "z", "pitch")])
+        self.base = np.array([biped.root_index(r) for r in ("x", "z")])
+        # the trunk pitch where the root has one (roussel4's hips carry no trunk: no rooty)
+        pitch = biped.root_joints.get("pitch")
+        self.pitch = biped.root_index("pitch") if pitch in biped.joint_names else None
         gear = np.asarray(biped.actuation_matrix)[self.act, np.arange(biped.nu)]
         self.inv_gear = 1.0 / gear
         self.lo, self.hi = ctrl_bounds(biped)
@@ -144,8 +147,9 @@ class _WholeBody:
         desired = qacc_ref + g.kd * (qvel_ref - data.qvel) + g.kp * (qpos_ref - data.qpos)
         weight = np.zeros(self.biped.nv)
         weight[self.act] = w.joints
-        weight[self.base[:2]] = w.base
-        weight[self.base[2]] = w.trunk
+        weight[self.base] = w.base
+        if self.pitch is not None:
+            weight[self.pitch] = w.trunk
         return desired, weight
 
 

@@ -138,7 +138,9 @@ def test_replay_verdict_reports_the_physics(solved):
     from gaitsim.app.pipelines import roussel_verdict
 
     v = roussel_verdict(traj)
-    assert set(v) == {"passed", "failed", "failure", "tracking_max_rad", "J_replay"}
+    assert set(v) == {"passed", "failed", "failure", "tracking_max_rad", "J_replay", "controllers"}
+    assert set(v["controllers"]) == {"replay", "replay_ff", "replay_wbc", "replay_wbcs"}
+    assert v["controllers"]["replay"]["replay_passed"] == v["passed"]
     assert isinstance(v["passed"], bool) and np.isfinite(v["J_replay"])
 
 
@@ -201,3 +203,17 @@ def test_cli_generate_and_table(tmp_path, capsys):
     with pytest.raises(ModelError, match=r"--model must be 'roussel4'.*got 'aoustin7'"):
         a = parser.parse_args(["compare-methods", "--model", "aoustin7"])
         a.func(a)
+
+
+@pytest.mark.parametrize("controller", ["wbc", "wbc-soft"])
+def test_whole_body_controllers_replay_a_root_without_trunk_pitch(solved, controller):
+    """roussel4's root has no pitch joint (its hips carry no trunk): the whole-body controllers
+    track hip x, z and the joints, and the step completes with the computed torque's verdict."""
+    import replay
+
+    traj, _ = solved["fourier"]
+    ct = replay.replay(traj, steps=1, clock="time")
+    res = replay.replay(traj, steps=1, clock="time", controller=controller)
+    assert res.steps_completed == ct.steps_completed == 1
+    assert res.verdict().cause.kind == ct.verdict().cause.kind == "reference"
+    assert res.report()["tracking"]["max_rad"] < 0.1  # wbc 0.062 rad, wbc-soft less

@@ -316,6 +316,7 @@ def replay_verdict(
     *,
     controller: str = "computed-torque",
     prefix: str = "replay",
+    clock: str = "auto",
 ) -> dict[str, Any]:
     """Physics verdict of ``replay(trajectory, steps=steps)`` as sweep-row fields.
 
@@ -336,7 +337,7 @@ def replay_verdict(
     from replay.sim import replay
 
     try:
-        res = replay(trajectory, steps=steps, controller=controller)
+        res = replay(trajectory, steps=steps, controller=controller, clock=clock)
     except GaitsimError as exc:  # a trajectory the replay refuses is a verdict, not a crash
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         return {
@@ -360,12 +361,23 @@ def replay_verdict(
     }
 
 
+#: the controllers a roussel4 step is replayed under, by the prefix of their verdict fields
+ROUSSEL_CONTROLLERS = {
+    "replay": "computed-torque",
+    "replay_ff": "feedforward",
+    "replay_wbc": "wbc",
+    "replay_wbcs": "wbc-soft",
+}
+
+
 def roussel_verdict(trajectory: GaitTrajectory) -> dict[str, Any]:
     """Replays one roussel4 step in MuJoCo (computed torque, ``steps=1``, ``clock="time"``).
 
     Returns:
-        ``{"passed", "failed" (check names), "failure", "tracking_max_rad", "J_replay"}``, with
-        ``J_replay`` the paper's cost of the torques the simulation applied, N^2 m^2 s.
+        ``{"passed", "failed" (check names), "failure", "tracking_max_rad", "J_replay",
+        "controllers"}``, with ``J_replay`` the paper's cost of the torques the simulation
+        applied, N^2 m^2 s, and ``controllers`` the `replay_verdict` fields of the step under
+        each controller of `ROUSSEL_CONTROLLERS` (cause "" when it holds every check).
     """
     from gaitsim.gaits import roussel
     from replay.sim import replay
@@ -378,4 +390,8 @@ def roussel_verdict(trajectory: GaitTrajectory) -> dict[str, Any]:
         "failure": res.failure,
         "tracking_max_rad": rep["tracking"]["max_rad"],
         "J_replay": roussel.paper_cost(res.t, res.ctrl) if res.t.size > 1 else float("nan"),
+        "controllers": {
+            prefix: replay_verdict(trajectory, 1, controller=name, prefix=prefix, clock="time")
+            for prefix, name in ROUSSEL_CONTROLLERS.items()
+        },
     }

@@ -681,7 +681,13 @@ COLUMNS = (
     "J_along_full",
     "replay_passed",
     "replay_failed",
+    "replay_cause",
+    "replay_ff_cause",
+    "replay_wbc_cause",
+    "replay_wbcs_cause",
 )
+#: the verdict-class columns (a controller's cause of failure, "" where the step holds)
+CAUSE_COLUMNS = ("replay_cause", "replay_ff_cause", "replay_wbc_cause", "replay_wbcs_cause")
 
 
 def compare_methods(
@@ -739,10 +745,14 @@ def compare_methods(
                     "cpu_paper_s": paper["cpu"],
                     "replay_passed": False,
                     "replay_failed": f"solver: {exc}",
+                    **dict.fromkeys(CAUSE_COLUMNS, ""),
                 }
             )
             continue
         physics = rep.get("replay", {})
+        per = {}
+        for fields in physics.get("controllers", {}).values():
+            per.update({k: v for k, v in fields.items() if k.endswith("_cause")})
         rows.append(
             {
                 "method": method,
@@ -759,6 +769,7 @@ def compare_methods(
                 "J_along_full": rep["J_along_full"],
                 "replay_passed": physics.get("passed", ""),
                 "replay_failed": ";".join(physics.get("failed", [])),
+                **{c: per.get(c, "") if physics else "" for c in CAUSE_COLUMNS},
             }
         )
     return rows
@@ -776,6 +787,10 @@ def format_table(rows: list[dict[str, Any]]) -> str:
         verdict = (
             "-" if verdict == "" else ("survives" if verdict else f"fails: {r['replay_failed']}")
         )
+        ran = r.get("replay_passed", "") != "" and not str(r["replay_failed"]).startswith("solver")
+        if ran:
+            causes = [r.get(c, "") or "holds" for c in CAUSE_COLUMNS]
+            verdict += " [CT/FF/WBC/WBC-soft: " + "/".join(causes) + "]"
         lines.append(
             f"{r['method']:<11}{r['dynamics']:<11}{r['J']:>11.4g}{r['J_paper']:>10.4g}"
             f"{r['H0']:>8.1f}{r['n_params']:>5d}{r['n_params_paper']:>6d}{r['n_free']:>5d}"
