@@ -73,10 +73,10 @@ def cyclic_chains(
 #: The committed kaddar9 sweeps in ``results/`` and the parameters of their points (the
 #: README's ``gaitsim sweep cyclic`` commands): notebook 02 reads them in full mode with
 #: exactly these keys, and a test checks that every point is committed. Bound and active arms
-#: every 0.2 m/s, passive arms (the costliest: their cyclic conditions are equalities) at four
+#: every 0.1 m/s, passive arms (the costliest: their cyclic conditions are equalities) at four
 #: speeds; the k-scan densest around the first resonance of eq. (23), k = 8.1-8.3 N*m/rad for
 #: the optimum's T = 0.37 s.
-COMMITTED_SPEEDS = (0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.2)
+COMMITTED_SPEEDS = tuple(round(0.4 + 0.1 * i, 1) for i in range(19))  # 0.4, 0.5, ..., 2.2
 COMMITTED_PASSIVE_SPEEDS = (0.4, 1.0, 1.6, 2.2)
 COMMITTED_KSCAN = (
     0.0,
