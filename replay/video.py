@@ -6,6 +6,12 @@ phase onto it, and streams the frames to ffmpeg (the one shipped by ``imageio-ff
 ffmpeg is needed) through `mediapy`. The file is written under a temporary name and renamed when
 complete.
 
+The frames are rendered by separate processes (two by default, `replay._render_pool`), each
+with its own OpenGL context, and written in order; a frame depends only on its own state, so the
+number of processes changes no pixel. By default the scene renders with one sample per pixel and
+each frame is antialiased afterwards (FXAA, `replay.fxaa`): on a CPU renderer this is about three
+times faster than MuJoCo's 4x multisampling and comes close to it (see `render_frames`).
+
 Headless rendering needs an OpenGL context without a display. MuJoCo picks its GL backend from
 ``MUJOCO_GL`` when ``mujoco`` is first imported, and ``import gaitsim`` already imports it, so the
 variable must be set before that (``MUJOCO_GL=egl gaitsim ...``, or
@@ -20,96 +26,29 @@ import contextlib
 import functools
 import math
 import os
-import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import imageio_ffmpeg
 import mediapy
 import mujoco
 import numpy as np
-from PIL import Image, ImageDraw, ImageFont
 
 from gaitsim import models
 from gaitsim.atomic import atomic_path
+from replay import _render_pool
+from replay._video_worker import ANTIALIAS, Job
 from replay.sim import ReplayResult
 
 __all__ = ["CAMERA", "frame_samples", "render_frames", "render_video"]
 
 CAMERA = "track"  # every scene has a trackcom camera of this name
 _CONTACT = 1.0  # N, normal force above which a foot counts as in contact in the overlay
-_FONT_SIZE = 0.04  # overlay text height as a fraction of the frame height
-_MAX_GEOM = 10_000
 
 
 @functools.cache
 def _use_ffmpeg_from_imageio() -> None:
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-
-
-def _gl_context_class() -> type:
-    """Returns the OpenGL context class for offscreen rendering (see the module docstring)."""
-    chosen = getattr(mujoco, "GLContext", None)
-    headless = sys.platform.startswith("linux") and not (
-        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
-    )
-    if chosen is None or (headless and chosen.__module__.startswith("mujoco.glfw")):
-        from mujoco import egl  # imported only when needed: it sets PYOPENGL_PLATFORM
-
-        return egl.GLContext
-    return chosen
-
-
-class _Offscreen:
-    """An offscreen MuJoCo renderer (the steps of `mujoco.Renderer`, with a chosen context)."""
-
-    def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str) -> None:
-        self._model = model
-        self._ctx = _gl_context_class()(width, height)
-        self._ctx.make_current()
-        self._con: mujoco.MjrContext | None = mujoco.MjrContext(
-            model, mujoco.mjtFontScale.mjFONTSCALE_150.value
-        )
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._con)
-        self._scene = mujoco.MjvScene(model, maxgeom=_MAX_GEOM)
-        self._option = mujoco.MjvOption()
-        self._camera = mujoco.MjvCamera()
-        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
-        self._camera.fixedcamid = model.camera(camera).id
-        self._rect = mujoco.MjrRect(0, 0, width, height)
-        self._rgb = np.empty((height, width, 3), dtype=np.uint8)
-
-    def render(self, data: mujoco.MjData, *, shadows: bool) -> np.ndarray:
-        """Returns the frame of ``data``, (height, width, 3) uint8."""
-        self._ctx.make_current()
-        mujoco.mjv_updateScene(
-            self._model,
-            data,
-            self._option,
-            None,
-            self._camera,
-            mujoco.mjtCatBit.mjCAT_ALL.value,
-            self._scene,
-        )
-        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
-        mujoco.mjr_render(self._rect, self._scene, self._con)
-        mujoco.mjr_readPixels(self._rgb, None, self._rect, self._con)
-        return np.flipud(self._rgb).copy()
-
-    def close(self) -> None:
-        """Frees the GL resources."""
-        if self._con is not None:
-            self._ctx.make_current()
-            self._con.free()
-            self._con = None
-            self._ctx.free()
-
-    def __enter__(self) -> _Offscreen:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
 
 
 def _check_options(
@@ -171,30 +110,20 @@ def _phase_label(result: ReplayResult, i: int) -> str:
     return "flight"
 
 
-@functools.cache
-def _font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
-    try:
-        return ImageFont.load_default(size=size)
-    except (TypeError, OSError):  # Pillow without FreeType: the fixed bitmap font
-        return ImageFont.load_default()
+def _overlay_lines(result: ReplayResult, i: int, slowmo: float) -> list[str]:
+    lines = [f"t = {result.t[i]:6.3f} s   step {int(result.step[i])}", _phase_label(result, i)]
+    if slowmo != 1:
+        lines.append(f"{slowmo:g}x slow motion" if slowmo > 1 else f"{1 / slowmo:g}x fast forward")
+    return lines
 
 
-def _draw_overlay(frame: np.ndarray, lines: list[str]) -> np.ndarray:
-    """Draws text lines in the top-left corner over a darkened box; returns a new frame."""
-    size = max(10, int(round(_FONT_SIZE * frame.shape[0])))
-    font = _font(size)
-    pad = size // 3
-    boxes = [font.getbbox(line) for line in lines]
-    step = max(b[3] for b in boxes) + pad
-    w = min(frame.shape[1], max(b[2] for b in boxes) + 2 * pad)
-    h = min(frame.shape[0], step * len(lines) + pad)
-    out = frame.copy()
-    out[:h, :w] = (out[:h, :w] * 0.35).astype(np.uint8)
-    image = Image.fromarray(out)
-    draw = ImageDraw.Draw(image)
-    for k, line in enumerate(lines):
-        draw.text((pad, pad + k * step), line, fill=(255, 255, 255), font=font)
-    return np.asarray(image)
+def _check_workers(workers: int | None) -> int:
+    """Checks ``workers``; returns the number of render processes."""
+    if workers is None:
+        return _render_pool.default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1 (render processes), got {workers!r}")
+    return int(workers)
 
 
 def render_frames(
@@ -207,10 +136,22 @@ def render_frames(
     shadows: bool = False,
     overlay: bool = True,
     camera: str | None = None,
+    antialias: str = "fxaa",
+    workers: int | None = None,
 ) -> Iterator[np.ndarray]:
     """Returns an iterator over the video frames of a replay, each (height, width, 3) uint8.
 
-    The options are checked when this is called; frames are rendered as they are drawn.
+    The options are checked when this is called; the render processes start when the first
+    frame is drawn, and end when the last one is, or when the iterator is closed (``close()``,
+    or garbage-collected) or fails.
+
+    Antialiasing: ``"fxaa"`` renders one sample per pixel and blends the pixels along edges
+    afterwards (`replay.fxaa`); ``"msaa"`` renders with the scene's multisampling
+    (``<visual><quality offsamples=.../>``, MuJoCo's default 4), the frames of MuJoCo's own
+    ``mujoco.Renderer`` bit for bit; ``"none"`` renders one sample per pixel as it is. On 150
+    frames of the demo (aoustin7, 640x480) against ``"msaa"``, ``"fxaa"`` is at PSNR 35.0 dB
+    (mean absolute error 0.62 of 255) where ``"none"`` is at 33.3 dB (0.69), and renders about
+    three times faster on a CPU (Mesa llvmpipe).
 
     Args:
         result: the replay.
@@ -222,15 +163,37 @@ def render_frames(
         overlay: draw time, step and contact phase.
         camera: the model camera to render through (default: the model's tracking camera,
             `CAMERA` for the bundled models).
+        antialias: ``"fxaa"`` (default), ``"msaa"`` or ``"none"`` (above).
+        workers: render processes (default: 2, or 1 on a single core); the frames do not
+            depend on it.
 
     Returns:
         An iterator yielding one RGB frame per entry of `frame_samples`.
 
     Raises:
-        ValueError: bad size, fps, slowmo or camera, or a result without samples.
+        ValueError: bad size, fps, slowmo, camera, antialias or workers, or a result without
+            samples.
     """
+    job = _job(result, width, height, fps, slowmo, shadows, overlay, camera, antialias)
+    return _render_pool.ordered_frames(job, _check_workers(workers))
+
+
+def _job(
+    result: ReplayResult,
+    width: int,
+    height: int,
+    fps: float,
+    slowmo: float,
+    shadows: bool,
+    overlay: bool,
+    camera: str | None,
+    antialias: str,
+) -> Job:
+    """The render processes' `Job` of a replay, with its options checked."""
     if not isinstance(result, ReplayResult):
         raise TypeError(f"result must be a replay.ReplayResult, got {type(result).__name__}")
+    if antialias not in ANTIALIAS:
+        raise ValueError(f"antialias must be one of {list(ANTIALIAS)}, got {antialias!r}")
     biped = models.load_model(result.model, **result.variant)
     m = biped.model
     camera = biped.camera if camera is None else camera
@@ -238,42 +201,33 @@ def render_frames(
     if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
         cameras = [m.camera(c).name for c in range(m.ncam)]
         raise ValueError(f"unknown camera {camera!r} in {result.model!r}; available: {cameras}")
-    return _frames(result, m, width, height, fps, slowmo, shadows, overlay, camera)
-
-
-def _frames(
-    result: ReplayResult,
-    m: mujoco.MjModel,
-    width: int,
-    height: int,
-    fps: float,
-    slowmo: float,
-    shadows: bool,
-    overlay: bool,
-    camera: str,
-) -> Iterator[np.ndarray]:
-    data = mujoco.MjData(m)
     samples = frame_samples(result, fps=fps, slowmo=slowmo)
-    with _Offscreen(m, width, height, camera) as renderer:
-        for i in samples:
-            data.time = float(result.t[i])
-            data.qpos[:] = result.qpos[i]
-            data.qvel[:] = result.qvel[i]
-            mujoco.mj_forward(m, data)
-            frame = renderer.render(data, shadows=shadows)
-            if overlay:
-                lines = [
-                    f"t = {result.t[i]:6.3f} s   step {int(result.step[i])}",
-                    _phase_label(result, i),
-                ]
-                if slowmo != 1:
-                    lines.append(
-                        f"{slowmo:g}x slow motion"
-                        if slowmo > 1
-                        else f"{1 / slowmo:g}x fast forward"
-                    )
-                frame = _draw_overlay(frame, lines)
-            yield frame
+    return Job(
+        model=m,
+        width=width,
+        height=height,
+        camera=camera,
+        shadows=bool(shadows),
+        antialias=antialias,
+        time=result.t[samples],
+        qpos=result.qpos[samples],
+        qvel=result.qvel[samples],
+        overlay=[_overlay_lines(result, i, slowmo) for i in samples] if overlay else None,
+    )
+
+
+def _encoder_args(width: int, height: int) -> dict:
+    """The H.264 settings: x264's ``superfast`` preset at a quantiser 2 finer than mediapy's.
+
+    mediapy's default (preset ``medium``, qp 20 up to 640x480, else 28) spends 16 ms of CPU per
+    640x480 frame, as much as half a frame's rendering; ``superfast`` at qp 18 spends 5 ms and
+    keeps the video as close to its frames (PSNR 41.7 dB against 41.6 dB on the demo), in a file
+    about 1.5 times larger (0.9 MB for the demo's 5 s).
+    """
+    return {
+        "qp": 18 if width * height <= 640 * 480 else 26,
+        "ffmpeg_args": ["-preset", "superfast"],
+    }
 
 
 def render_video(
@@ -287,6 +241,8 @@ def render_video(
     shadows: bool = False,
     overlay: bool = True,
     camera: str | None = None,
+    antialias: str = "fxaa",
+    workers: int | None = None,
 ) -> Path:
     """Renders a replay offscreen to an H.264 video (``.mp4``).
 
@@ -302,12 +258,16 @@ def render_video(
         shadows: render shadows (about 2-5 times slower on a CPU renderer).
         overlay: draw time, step and contact phase (from the measured foot forces).
         camera: the model camera to render through.
+        antialias: ``"fxaa"`` (default), ``"msaa"`` (MuJoCo's multisampling, about three
+            times slower on a CPU) or ``"none"`` (see `render_frames`).
+        workers: render processes (default: 2, or 1 on a single core).
 
     Returns:
         The path written.
 
     Raises:
-        ValueError: bad size, fps or slowmo, or a result without samples.
+        ValueError: bad size, fps, slowmo, camera, antialias or workers, or a result without
+            samples.
     """
     _use_ffmpeg_from_imageio()
     path = Path(path)
@@ -320,9 +280,13 @@ def render_video(
         shadows=shadows,
         overlay=overlay,
         camera=camera,
+        antialias=antialias,
+        workers=workers,
     )
-    with contextlib.closing(frames), atomic_path(path) as tmp:  # closing frees the GL context
-        with mediapy.VideoWriter(tmp, shape=(height, width), fps=fps) as writer:
+    with contextlib.closing(frames), atomic_path(path) as tmp:  # closing stops the renderers
+        with mediapy.VideoWriter(
+            tmp, shape=(height, width), fps=fps, **_encoder_args(width, height)
+        ) as writer:
             for frame in frames:
                 writer.add_image(frame)
     return path

@@ -1,9 +1,13 @@
 """Rerun recordings and offscreen videos of a replay, read back and checked against MuJoCo."""
 
+import gc
 import io
 import json
 import math
+import os
+import pickle
 import shutil
+import signal
 import subprocess
 import sys
 from collections import defaultdict
@@ -18,10 +22,10 @@ from rerun.chunk import RrdReader
 
 import replay
 from gaitsim import dynamics, models
-from gaitsim.app import cli
+from gaitsim.app import cli, pipelines
 from gaitsim.atomic import atomic_path
-from gaitsim.errors import TrajectoryError
-from replay import rerun_log, video
+from gaitsim.errors import GaitsimError, TrajectoryError
+from replay import _render_pool, fxaa, rerun_log, video
 
 F32 = 2e-5  # m or quaternion units: poses are stored as float32
 
@@ -344,18 +348,62 @@ def test_rerun_verifies_the_file(recording):
 
 
 # --- the video ----------------------------------------------------------------------------------
-def _fresh_frame(m: mujoco.MjModel, qpos: np.ndarray, width: int, height: int) -> np.ndarray:
-    """The obvious reference: mujoco.Renderer through the track camera, shadows off."""
-    d = mujoco.MjData(m)
-    d.qpos[:] = qpos
-    mujoco.mj_forward(m, d)
-    with mujoco.Renderer(m, height=height, width=width) as r:
-        r.update_scene(d, camera="track")
+_RENDERER = """
+import os, pickle, sys
+os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco, numpy as np
+m = pickle.loads(open(sys.argv[1], "rb").read())
+states = np.load(sys.argv[2])
+d = mujoco.MjData(m)
+frames = []
+with mujoco.Renderer(m, height=int(sys.argv[3]), width=int(sys.argv[4])) as r:
+    for state in states:
+        d.qpos[:], d.qvel[:] = state[: m.nq], state[m.nq :]
+        mujoco.mj_forward(m, d)
+        for _ in range(2):  # the second places the floor plane around this frame's camera
+            r.update_scene(d, camera="track")
         r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-        return r.render()
+        frames.append(r.render())
+np.save(sys.argv[5], np.stack(frames))
+"""
+
+
+def _renderer_frames(result, samples, width, height, tmp_path) -> np.ndarray:
+    """The obvious reference: mujoco.Renderer through the track camera, shadows off, run in a
+    separate process (an EGL display opened in the test process would make the video's render
+    processes start from a fresh interpreter instead of a fork)."""
+    m = models.load_model(result.model, **result.variant).model
+    (tmp_path / "m.pkl").write_bytes(pickle.dumps(m))
+    np.save(tmp_path / "s.npy", np.hstack([result.qpos[samples], result.qvel[samples]]))
+    args = [str(tmp_path / n) for n in ("m.pkl", "s.npy")] + [str(height), str(width)]
+    subprocess.run([sys.executable, "-c", _RENDERER, *args, str(tmp_path / "f.npy")], check=True)
+    return np.load(tmp_path / "f.npy")
+
+
+def _children() -> set[int]:
+    """The child processes of this process, running or zombies (Linux)."""
+    out = set()
+    for task in Path("/proc/self/task").iterdir():
+        out |= {int(p) for p in (task / "children").read_text().split()}
+    return out
+
+
+def _psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = np.mean((a.astype(float) - b.astype(float)) ** 2)
+    return float(10 * np.log10(255**2 / mse))
+
+
+def test_msaa_frames_are_mujoco_renderer_frames(replay_10, tmp_path):
+    kw = {"width": 320, "height": 240, "fps": 2, "overlay": False}
+    frames = np.stack(list(video.render_frames(replay_10, antialias="msaa", **kw)))
+    samples = video.frame_samples(replay_10, fps=2)
+    assert len(frames) == len(samples) > 5
+    np.testing.assert_array_equal(frames, _renderer_frames(replay_10, samples, 320, 240, tmp_path))
 
 
 def test_video_frames_match_fresh_renders(replay_10, tmp_path):
+    """The decoded video against fresh renders of the same states through the same pipeline:
+    each frame is nearest its own state's render (the parallel renders come back in order)."""
     fps, w, h = 10, 320, 240
     path = video.render_video(
         replay_10, tmp_path / "run.mp4", width=w, height=h, fps=fps, overlay=False
@@ -364,12 +412,120 @@ def test_video_frames_match_fresh_renders(replay_10, tmp_path):
     duration = replay_10.t[-1] - replay_10.t[0]
     assert frames.shape == (math.floor(duration * fps) + 1, h, w, 3)
     assert frames.metadata.fps == fps
-    m = models.load_model(replay_10.model).model
-    for j in (0, len(frames) // 2, len(frames) - 1):
-        i = np.flatnonzero(replay_10.t <= replay_10.t[0] + j / fps + 1e-9)[-1]
-        err = np.abs(frames[j].astype(float) - _fresh_frame(m, replay_10.qpos[i], w, h)).mean()
+    fresh = np.stack(
+        list(video.render_frames(replay_10, width=w, height=h, fps=fps, overlay=False))
+    )
+    for j in (0, len(frames) // 2, len(frames) - 2):
+        err = np.abs(frames[j].astype(float) - fresh[j]).mean()
         assert err < 2, f"frame {j}: mean pixel error {err:.2f}"
+        assert err < 0.5 * np.abs(frames[j].astype(float) - fresh[j + 1]).mean()  # ~ 1.4 vs 8
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.mp4"]  # no temporary left
+
+
+def test_frames_do_not_depend_on_the_render_processes(replay_10):
+    """One, two or three processes, forked or fresh interpreters: the same frames, in order."""
+    assert _render_pool.start_method() == "fork"  # no EGL display in this process
+    kw = {"width": 320, "height": 240, "fps": 4}
+    one = np.stack(list(video.render_frames(replay_10, workers=1, **kw)))
+    assert len(one) == len(video.frame_samples(replay_10, fps=4))
+    for workers in (2, 3):
+        np.testing.assert_array_equal(
+            one, list(video.render_frames(replay_10, workers=workers, **kw))
+        )
+    job = video._job(replay_10, 320, 240, 4.0, 1.0, False, True, None, "fxaa")
+    np.testing.assert_array_equal(one, list(_render_pool.ordered_frames(job, 2, "spawn")))
+    assert not np.array_equal(one[0], one[1])
+
+
+def test_fxaa_is_nearer_msaa_than_no_antialiasing(replay_10):
+    """Against 4x multisampling of the same states: FXAA on the geometry edges is nearer than
+    no antialiasing, changes only a few pixels, and never a pixel of a flat neighbourhood."""
+    kw = {"fps": 1, "overlay": False}
+    msaa, fx, plain = (
+        np.stack(list(video.render_frames(replay_10, antialias=a, **kw)))
+        for a in ("msaa", "fxaa", "none")
+    )
+    assert _psnr(fx, msaa) > _psnr(plain, msaa) + 0.8  # 48.6 against 47.2 dB
+    silhouettes = (plain != msaa).any(-1)  # where multisampling changes a pixel
+    assert 0.002 < silhouettes.mean() < 0.05
+    error = {k: np.abs(v.astype(float) - msaa).max(-1) for k, v in (("fxaa", fx), ("none", plain))}
+    assert error["fxaa"][silhouettes].mean() < 0.95 * error["none"][silhouettes].mean()  # 0.91
+    changed = (fx != plain).any(-1)
+    assert 0.001 < changed.mean() < 0.01  # 0.0045
+    lum = plain.astype(int).sum(-1)
+    pad = np.pad(lum, ((0, 0), (1, 1), (1, 1)), mode="edge")
+    views = [pad[:, 1 + dy : pad.shape[1] - 1 + dy, 1 + dx : pad.shape[2] - 1 + dx]
+             for dy in (-1, 0, 1) for dx in (-1, 0, 1)]  # fmt: skip
+    flat = np.ptp(np.stack(views), axis=0) == 0
+    assert flat.mean() > 0.1 and not changed[flat].any()
+
+
+def _edge_scene() -> tuple[np.ndarray, np.ndarray]:
+    """A synthetic frame (bottom row first): a dark disc in front of a striped wall."""
+    h, w = 40, 60
+    y, x = np.mgrid[0:h, 0:w]
+    src = np.zeros((h, w, 3), np.uint8)
+    src[:] = np.where((x // 4) % 2 == 0, 200, 60)[..., None]  # stripes: a texture, flat depth
+    disc = (y - 20.3) ** 2 + (x - 30.7) ** 2 < 12.5**2
+    src[disc] = (20, 40, 220)
+    depth = np.where(disc, 0.95, 0.99).astype(np.float32)
+    return src, depth
+
+
+def test_fxaa_blends_silhouettes_only():
+    src, depth = _edge_scene()
+    out = np.empty_like(src)
+    fxaa.fxaa_flip(src, depth, out, 0.01, 100.0)
+    changed = (out[::-1] != src).any(-1)
+    rim = np.zeros_like(changed)  # pixels next to the disc's outline
+    disc = depth < 0.97
+    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        rim |= disc != np.roll(disc, (dy, dx), axis=(0, 1))
+    assert changed.sum() > 20 and not changed[~rim].any()  # the stripes' edges are untouched
+    assert np.abs(out[::-1].astype(int) - src)[changed].max() < 200  # blends, not replacements
+    flat = np.full_like(src, 90)
+    fxaa.fxaa_flip(flat, np.full_like(depth, 0.9), out, 0.01, 100.0)
+    np.testing.assert_array_equal(out, flat)
+
+
+def test_closing_the_frames_early_stops_the_render_processes(replay_10):
+    before = _children()
+    frames = video.render_frames(replay_10, width=64, height=48, workers=2)
+    next(frames)
+    started = _children() - before
+    assert len(started) == 2
+    frames.close()
+    assert not _children() & started  # ended and reaped: no zombie either
+    frames = video.render_frames(replay_10, width=64, height=48, workers=2)
+    next(frames)
+    started = _children() - before
+    del frames
+    gc.collect()
+    assert len(started) == 2 and not _children() & started
+
+
+def test_a_render_process_that_dies_is_an_error(replay_10):
+    before = _children()
+    frames = video.render_frames(replay_10, width=64, height=48, workers=1)
+    next(frames)
+    (pid,) = _children() - before
+    os.kill(pid, signal.SIGKILL)
+    with pytest.raises(RuntimeError, match=rf"render process {pid} ended before sending"):
+        list(frames)
+    assert pid not in _children()
+
+
+def test_a_render_process_error_reaches_the_caller(replay_10, tmp_path, monkeypatch):
+    """An OpenGL error in a render process is raised in the caller, with its message; no file
+    is written and no process is left; the pipeline turns it into its one-line error."""
+    monkeypatch.setenv("MUJOCO_EGL_DEVICE_ID", "99")  # no such device: EGL fails to start
+    before = _children()
+    with pytest.raises(RuntimeError, match="MUJOCO_EGL_DEVICE_ID environment variable must be"):
+        video.render_video(replay_10, tmp_path / "run.mp4", width=64, height=48)
+    assert list(tmp_path.iterdir()) == [] and _children() <= before
+    with pytest.raises(GaitsimError, match=r"not written: The MUJOCO_EGL_DEVICE_ID .*--no-video$"):
+        pipelines._render(replay_10, tmp_path / "run.mp4", 1.0, None)
+    assert list(tmp_path.iterdir()) == [] and _children() <= before
 
 
 def test_slow_motion_multiplies_the_frames(replay_10, tmp_path):
@@ -406,8 +562,10 @@ def test_the_overlay_only_touches_its_corner(replay_10):
             r"2000x1000 exceeds the offscreen buffer .* \(1280x960\)",
         ),
         ({"camera": "nope"}, r"unknown camera 'nope' .* available: \['track', 'side'\]"),
+        ({"antialias": "ssaa"}, r"antialias must be one of \['fxaa', 'msaa', 'none'\]"),
+        ({"workers": 0}, r"workers must be an integer >= 1 \(render processes\), got 0"),
     ],
-    ids=["slowmo", "fps", "odd", "too-big", "camera"],
+    ids=["slowmo", "fps", "odd", "too-big", "camera", "antialias", "workers"],
 )
 def test_bad_video_options_write_nothing(replay_10, tmp_path, kwargs, message):
     with pytest.raises(ValueError, match=message):

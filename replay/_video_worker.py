@@ -1,0 +1,306 @@
+"""A video's render process: its own OpenGL context, rendering the frames `replay.video` asks for.
+
+`replay.video` starts one or more of these (`serve` in a forked child, or `main` in a fresh
+interpreter) and sends each the `Job` (the model, the frame states, the overlay text) and then
+frame numbers through a pipe; each frame comes back through another pipe as its number and its
+pixels, (height, width, 3) uint8, top row first, with the overlay drawn. A frame depends only on
+its own state, so which process renders it changes no pixel. An error (no OpenGL, a MuJoCo
+error) is sent back as its type and message, and the process ends.
+
+This module imports only numpy, mujoco, numba (through `replay.fxaa`) and Pillow, never the rest
+of `replay` or `gaitsim`: a fresh interpreter starts it in well under a second.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+import pickle
+import signal
+import struct
+import sys
+from typing import Any
+
+import mujoco
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from replay import fxaa
+
+__all__ = [
+    "ANTIALIAS",
+    "Job",
+    "Offscreen",
+    "draw_overlay",
+    "gl_context_class",
+    "main",
+    "prepare",
+    "read_exact",
+    "read_job",
+    "serve",
+    "write_all",
+]
+
+ANTIALIAS = ("fxaa", "msaa", "none")
+HEADER = struct.Struct("<iI")  # frame number (ERROR: an error follows), payload bytes
+REQUEST = struct.Struct("<i")  # frame number
+ERROR = -1
+_FONT_SIZE = 0.04  # overlay text height as a fraction of the frame height
+_MAX_GEOM = 10_000
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """What a render process needs: the model, the view and every frame's state and text.
+
+    Attributes:
+        model: the scene (`Offscreen` sets its ``offsamples`` and offscreen buffer size).
+        width: frame width, pixels.
+        height: frame height, pixels.
+        camera: the model camera to render through.
+        shadows: render shadows.
+        antialias: one of `ANTIALIAS` (see `replay.video.render_frames`).
+        time: simulation time of each frame, (nframes,).
+        qpos: joint positions of each frame, (nframes, nq).
+        qvel: joint velocities of each frame, (nframes, nv).
+        overlay: the text lines drawn on each frame, or None for no overlay.
+    """
+
+    model: mujoco.MjModel
+    width: int
+    height: int
+    camera: str
+    shadows: bool
+    antialias: str
+    time: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    overlay: list[list[str]] | None
+
+
+def gl_context_class() -> type:
+    """Returns the OpenGL context class for offscreen rendering (see `replay.video`)."""
+    chosen = getattr(mujoco, "GLContext", None)
+    headless = sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    )
+    if chosen is None or (headless and chosen.__module__.startswith("mujoco.glfw")):
+        from mujoco import egl  # imported only when needed: it sets PYOPENGL_PLATFORM
+
+        return egl.GLContext
+    return chosen
+
+
+class Offscreen:
+    """An offscreen MuJoCo renderer (the steps of `mujoco.Renderer`) of one process's model.
+
+    With ``aa="msaa"`` the scene's multisampling (``<quality offsamples>``, MuJoCo's default 4)
+    is kept and the colour buffer alone is resolved and read (``mjr_readPixels`` also resolves
+    the depth buffer, which costs as much again and is not used here). Otherwise the scene
+    renders with one sample per pixel; ``"fxaa"`` reads the depth too (cheap without
+    multisampling) and antialiases the geometry edges (`replay.fxaa`). The model is changed in
+    place (its ``offsamples`` and its offscreen buffer's size): pass this process's own copy.
+    """
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str, aa: str):
+        if aa != "msaa":
+            model.vis.quality.offsamples = 0
+        # a buffer of the frame's size renders the same pixels, 5% faster than 1280x960
+        model.vis.global_.offwidth, model.vis.global_.offheight = width, height
+        self._model, self._aa = model, aa
+        self._ctx = gl_context_class()(width, height)
+        self._ctx.make_current()
+        self._con: mujoco.MjrContext | None = mujoco.MjrContext(
+            model, mujoco.mjtFontScale.mjFONTSCALE_150.value
+        )
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._con)
+        self._scene = mujoco.MjvScene(model, maxgeom=_MAX_GEOM)
+        self._option = mujoco.MjvOption()
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._camera.fixedcamid = model.camera(camera).id
+        self._rect = mujoco.MjrRect(0, 0, width, height)
+        self._raw = np.empty((height, width, 3), dtype=np.uint8)  # bottom row first
+        self._depth = np.empty((height, width), dtype=np.float32)  # bottom row first
+
+    def render(self, data: mujoco.MjData, shadows: bool, out: np.ndarray) -> None:
+        """Renders ``data`` into ``out``, (height, width, 3) uint8, top row first."""
+        self._ctx.make_current()
+        for _ in range(2):  # an infinite plane is placed around the camera of the last update
+            mujoco.mjv_updateScene(
+                self._model,
+                data,
+                self._option,
+                None,
+                self._camera,
+                mujoco.mjtCatBit.mjCAT_ALL.value,
+                self._scene,
+            )
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
+        mujoco.mjr_render(self._rect, self._scene, self._con)
+        if self._aa == "fxaa":
+            mujoco.mjr_readPixels(self._raw, self._depth, self._rect, self._con)
+            glcam = self._scene.camera[0]
+            fxaa.fxaa_flip(self._raw, self._depth, out, glcam.frustum_near, glcam.frustum_far)
+        else:
+            self.read_colour()
+            fxaa.flip(self._raw, out)
+
+    def read_colour(self) -> None:
+        """Reads the rendered colour buffer into the raw frame (bottom row first)."""
+        con = self._con
+        if not con.offSamples:  # no depth asked: mjr_readPixels reads colour only
+            mujoco.mjr_readPixels(self._raw, None, self._rect, con)
+            return
+        from OpenGL import GL  # PyOpenGL, a dependency of mujoco
+
+        w, h = self._rect.width, self._rect.height
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, con.offFBO)
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, con.offFBO_r)
+        GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, con.offFBO_r)
+        GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0)
+        GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
+        GL.glReadPixels(0, 0, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE, self._raw)
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, con.offFBO)  # as mjr_readPixels leaves it
+
+    def close(self) -> None:
+        """Frees the GL resources."""
+        if self._con is not None:
+            self._ctx.make_current()
+            self._con.free()
+            self._con = None
+            self._ctx.free()
+
+    def __enter__(self) -> Offscreen:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+@functools.cache
+def _font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
+    try:
+        return ImageFont.load_default(size=size)
+    except (TypeError, OSError):  # Pillow without FreeType: the fixed bitmap font
+        return ImageFont.load_default()
+
+
+def _font_size(height: int) -> int:
+    return max(10, int(round(_FONT_SIZE * height)))
+
+
+def draw_overlay(frame: np.ndarray, lines: list[str]) -> None:
+    """Draws text lines in the top-left corner of ``frame`` over a darkened box, in place.
+
+    Only the box is converted to an image and back (the text lies inside it).
+    """
+    size = _font_size(frame.shape[0])
+    font = _font(size)
+    pad = size // 3
+    boxes = [font.getbbox(line) for line in lines]
+    step = max(b[3] for b in boxes) + pad
+    w = min(frame.shape[1], max(b[2] for b in boxes) + 2 * pad)
+    h = min(frame.shape[0], step * len(lines) + pad)
+    image = Image.fromarray((frame[:h, :w] * 0.35).astype(np.uint8))
+    draw = ImageDraw.Draw(image)
+    for k, line in enumerate(lines):
+        draw.text((pad, pad + k * step), line, fill=(255, 255, 255), font=font)
+    frame[:h, :w] = np.asarray(image)
+
+
+def prepare(antialias: str, height: int | None) -> None:
+    """Imports and compiles in this process what `serve` needs, so that a forked child has it.
+
+    Args:
+        antialias: the job's antialiasing.
+        height: the frame height when an overlay is drawn (its font is loaded), else None.
+    """
+    gl_context_class()  # imports the GL backend's module
+    if antialias == "msaa":
+        from OpenGL import GL  # noqa: F401
+    if antialias == "fxaa":
+        src = np.zeros((4, 4, 3), np.uint8)
+        fxaa.fxaa_flip(src, np.ones((4, 4), np.float32), np.empty_like(src), 0.1, 10.0)
+    if height is not None:
+        _font(_font_size(height))
+
+
+def read_exact(fd: int, size: int) -> bytes | None:
+    """``size`` bytes from ``fd``, or None at the end of the stream."""
+    chunks, left = [], size
+    while left:
+        chunk = os.read(fd, left)
+        if not chunk:
+            return None
+        chunks.append(chunk)
+        left -= len(chunk)
+    return b"".join(chunks)
+
+
+def write_all(fd: int, data: bytes | memoryview) -> None:
+    """Writes all of ``data`` to ``fd``."""
+    view = memoryview(data).cast("B")
+    while view.nbytes:
+        view = view[os.write(fd, view) :]
+
+
+def _send_error(fd: int, exc: BaseException) -> None:
+    kind = type(exc)
+    text = f"{kind.__module__}.{kind.__qualname__}\n{exc}".encode(errors="replace")
+    try:
+        write_all(fd, HEADER.pack(ERROR, len(text)) + text)
+    except OSError:
+        pass  # the parent is gone
+
+
+def serve(job: Job, requests: int, frames: int) -> None:
+    """Renders the frames asked for on fd ``requests`` and writes them to fd ``frames``.
+
+    Runs until the parent closes the requests pipe; an error is written back (see the module
+    docstring) and ends it. Returns normally too when the parent closed the frames pipe.
+    """
+    try:
+        data = mujoco.MjData(job.model)
+        out = np.empty((job.height, job.width, 3), dtype=np.uint8)
+        with Offscreen(job.model, job.width, job.height, job.camera, job.antialias) as r:
+            while (asked := read_exact(requests, REQUEST.size)) is not None:
+                (j,) = REQUEST.unpack(asked)
+                data.time = float(job.time[j])
+                data.qpos[:] = job.qpos[j]
+                data.qvel[:] = job.qvel[j]
+                mujoco.mj_forward(job.model, data)
+                r.render(data, job.shadows, out)
+                if job.overlay is not None:
+                    draw_overlay(out, job.overlay[j])
+                write_all(frames, HEADER.pack(j, out.nbytes))
+                write_all(frames, out.data)
+    except BrokenPipeError:
+        return  # the parent closed the video early
+    except BaseException as exc:  # noqa: BLE001 - every error goes back to the parent
+        _send_error(frames, exc)
+
+
+def read_job(fd: int) -> Job:
+    """The `Job` a fresh interpreter's worker receives first: its length (8 bytes), pickled."""
+    head = read_exact(fd, 8)
+    if head is None:
+        raise EOFError("no job received")
+    body = read_exact(fd, struct.unpack("<Q", head)[0])
+    if body is None:
+        raise EOFError("the job was cut short")
+    return pickle.loads(body)
+
+
+def main(argv: list[str]) -> None:
+    """A fresh interpreter's worker: ``argv`` = [requests fd, frames fd]."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the parent, which stops this
+    requests, frames = int(argv[0]), int(argv[1])
+    try:
+        job = read_job(requests)
+    except BaseException as exc:  # noqa: BLE001
+        _send_error(frames, exc)
+        return
+    serve(job, requests, frames)
