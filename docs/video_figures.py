@@ -1,6 +1,7 @@
 """The video's figures: what each part of a frame costs, and how near each antialiasing is to MSAA.
 
     MUJOCO_GL=egl .venv/bin/python docs/video_figures.py
+    MUJOCO_GL=egl LP_NUM_THREADS=0 .venv/bin/python docs/video_figures.py features
 
 On the demo of ``gaitsim bench --only validate`` (aoustin7, 10 steps, 150 frames at 640x480):
 
@@ -8,14 +9,16 @@ On the demo of ``gaitsim bench --only validate`` (aoustin7, 10 steps, 150 frames
    150 frames, after a first pass over them): the state and ``mj_forward``, the two
    ``mjv_updateScene``, ``mjr_render`` up to ``glFinish``, the readback, the antialiasing and
    flip, the overlay, and the frame's trip through a pipe (write and read); for each
-   antialiasing;
+   antialiasing, and for ``"msaa"`` read back by ``mjr_readPixels`` as before;
 2. ``encoder``: ffmpeg's CPU time per frame (all its threads) for mediapy's default H.264
    settings and for the video's (`replay.video._encoder_args`), on the same frames;
 3. ``start``: seconds from `replay.video.render_frames` to its first frame, forked render
    processes or fresh interpreters;
 4. ``look``: PSNR and mean absolute error (of 255) of ``"fxaa"`` and ``"none"`` frames against
    ``"msaa"`` frames of the same states, over all pixels and over the silhouette pixels (those
-   that multisampling changes).
+   that multisampling changes);
+5. ``features`` (run alone): the CPU time of ``mjr_render`` with the reflection, the skybox or
+   the haze off, or the shadows on.
 
 Timings depend on the machine and its load; the load average is printed with them.
 """
@@ -26,6 +29,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import resource  # noqa: E402
 import subprocess  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 
 import imageio_ffmpeg  # noqa: E402
@@ -41,8 +45,8 @@ PARTS = ("state+mj_forward", "mjv_updateScene x2", "mjr_render", "readback", "AA
          "overlay", "pipe")  # fmt: skip
 
 
-def _frame_parts(renderer, job, j, data, out, pipe) -> list[float]:
-    """The seconds of each of `PARTS` for frame ``j``."""
+def _frame_parts(renderer, job, j, data, out, pipe, mjr_read=False) -> list[float]:
+    """The seconds of each of `PARTS` for frame ``j`` (``mjr_read``: MuJoCo's readback)."""
     from OpenGL import GL
 
     m, t = job.model, [time.perf_counter()]
@@ -64,7 +68,10 @@ def _frame_parts(renderer, job, j, data, out, pipe) -> list[float]:
         cam = renderer._scene.camera[0]
         fxaa.fxaa_flip(renderer._raw, renderer._depth, out, cam.frustum_near, cam.frustum_far)
     else:
-        renderer.read_colour()
+        if mjr_read:  # MuJoCo's readback: it resolves the depth buffer too
+            mujoco.mjr_readPixels(renderer._raw, None, renderer._rect, renderer._con)
+        else:
+            renderer.read_colour()
         t.append(time.perf_counter())
         fxaa.flip(renderer._raw, out)
     t.append(time.perf_counter())
@@ -80,16 +87,50 @@ def parts(result) -> None:
     """Prints `PARTS` per frame in one process (this one: it renders here), per antialiasing."""
     pipe = os.pipe()
     _render_pool._set_pipe_size(pipe[1])
-    for aa in worker.ANTIALIAS:
+    for aa, mjr_read in (*((a, False) for a in worker.ANTIALIAS), ("msaa", True)):
         job = video._job(result, 640, 480, 30.0, 1.0, False, True, None, aa)
         data, out = mujoco.MjData(job.model), np.empty((480, 640, 3), np.uint8)
         with worker.Offscreen(job.model, 640, 480, job.camera, aa) as r:
+            args = (data, out, pipe, mjr_read)
             for j in range(job.time.size):  # warm-up pass
-                _frame_parts(r, job, j, data, out, pipe)
-            rows = [_frame_parts(r, job, j, data, out, pipe) for j in range(job.time.size)]
+                _frame_parts(r, job, j, *args)
+            rows = [_frame_parts(r, job, j, *args) for j in range(job.time.size)]
         med = 1000 * np.median(rows, axis=0)
         cells = "  ".join(f"{n} {v:.2f}" for n, v in zip(PARTS, med, strict=True))
-        print(f"parts {aa:5s} ms/frame: {cells}  total {med.sum():.1f}")
+        name = aa + (" (mjr_readPixels)" if mjr_read else "")
+        print(f"parts {name} ms/frame: {cells}  total {med.sum():.1f}")
+
+
+def features(result) -> None:
+    """Prints the CPU time of ``mjr_render`` per frame with each scene feature off or on.
+
+    One process, Mesa's rasteriser threads off (``LP_NUM_THREADS=0``, set before its first
+    context: run this alone) so that CPU time is the rendering's own; one sample per pixel.
+    """
+    job = video._job(result, 640, 480, 30.0, 1.0, False, False, None, "none")
+    flags = mujoco.mjtRndFlag
+    cases = {"as rendered": {}, "no reflection": {flags.mjRND_REFLECTION: 0},
+             "no skybox": {flags.mjRND_SKYBOX: 0}, "no haze": {flags.mjRND_HAZE: 0},
+             "shadows": {flags.mjRND_SHADOW: 1}}  # fmt: skip
+    data = mujoco.MjData(job.model)
+    with worker.Offscreen(job.model, 640, 480, job.camera, "none") as r:
+        defaults = r._scene.flags.copy()
+        for name, changes in [("warm-up", {}), *cases.items()]:
+            cpu = []
+            for j in range(job.time.size):
+                data.qpos[:] = job.qpos[j]
+                mujoco.mj_forward(job.model, data)
+                mujoco.mjv_updateScene(job.model, data, r._option, None, r._camera, 7, r._scene)
+                r._scene.flags[:] = defaults
+                r._scene.flags[flags.mjRND_SHADOW] = 0
+                for flag, value in changes.items():
+                    r._scene.flags[flag] = value
+                c0 = time.process_time()
+                mujoco.mjr_render(r._rect, r._scene, r._con)
+                mujoco.mjr_readPixels(r._raw, None, r._rect, r._con)
+                cpu.append(time.process_time() - c0)
+            if name != "warm-up":
+                print(f"features {name}: {1000 * np.median(cpu):.1f} ms CPU/frame")
 
 
 def encoder(result) -> None:
@@ -139,11 +180,14 @@ def look(result) -> None:
         )
 
 
-def main() -> None:
-    """Prints the four figures."""
+def main(which: str) -> None:
+    """Prints the figures (``features``: the scene features' cost, alone, see `features`)."""
     gait = bench_replay._demo_gait()
     result = replay.replay(gait.trajectory, options=replay.ReplayOptions(steps=10))
     print(f"load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} cores")
+    if which == "features":
+        features(result)
+        return
     start(result)  # first: parts() opens an EGL display here, after which no child is forked
     look(result)
     encoder(result)
@@ -151,4 +195,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1] if len(sys.argv) > 1 else "all")

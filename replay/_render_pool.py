@@ -7,22 +7,24 @@ fewer frames), and yields the frames in their order, holding at most `AHEAD` fra
 that arrived before their turn. When the generator ends, fails or is closed early, every process
 is stopped and reaped: none is left behind, running or as a zombie.
 
-Start method (`start_method`): a child forked from this process (``"fork"``) starts in about a
-tenth of a second, because mujoco, numpy, numba (the compiled `replay.fxaa` kernel) and Pillow
-are already loaded; a fresh interpreter (``"spawn"``) has to import them and load the kernel
-from numba's cache, about a second more before its first frame. Fork is used only where it is
-safe: on Linux, with the EGL backend, and while this process has no EGL display (an EGL display
-initialised before the fork deadlocks the child's driver: measured with Mesa). The parent never
-renders, so a video after a video still forks. The child closes every descriptor it inherited
-but its own two pipes (another worker's pipe or ffmpeg's stdin held open by a child would keep
-the reader of that pipe waiting), sends its stdout to stderr, ignores Ctrl-C (the parent stops
-it), touches no lock another thread of the parent may hold (it writes to its pipe with
-``os.write``, runs no BLAS and no numba threading layer, compiles nothing) and ends with
-``os._exit``. Python 3.12+ warns about forking a process that has threads (Rerun's, the
-progress display's); the warning is silenced here because of those guarantees. The fresh
-interpreter imports `replay._video_worker` without ``replay/__init__`` (which imports the whole
-replay engine) and receives the model pickled (``pickle.dumps(MjModel)``, 5 MB for aoustin7's
-scene with its skybox).
+Start method (`start_method`): a child forked from this process (``"fork"``) has mujoco, numpy,
+numba (with the compiled `replay.fxaa` kernel) and Pillow loaded already; a fresh interpreter
+(``"spawn"``) has to import them and load the kernel from numba's cache. On the demo (2 cores,
+llvmpipe) the first frame comes 0.6 s after the call when forked (the EGL context, MuJoCo's
+context with its textures, 0.3 s of it mostly Mesa compiling its shaders, and the first frame)
+and 1.6 s from fresh interpreters. Fork is used only where it is safe: on Linux, with the EGL
+backend, and while this process has no EGL display (a child of a process that has initialised
+EGL deadlocks in Mesa's driver: measured). The parent never renders, so a video after a video
+still forks. The forked child closes every descriptor it inherited but its own two pipes
+(another worker's pipe or ffmpeg's stdin held open by a child would keep the reader of that
+pipe waiting), sends its stdout to stderr through fresh stream objects, ignores Ctrl-C (the
+parent stops it), never collects the parent's garbage (``gc.freeze``), touches no lock another
+thread of the parent may hold (it writes to its pipes with ``os.write``, runs no BLAS and no
+numba threading layer, compiles nothing) and ends with ``os._exit``. Python 3.12+ warns about
+forking a process that has threads (Rerun's, the progress display's); that warning is silenced
+here because of these guarantees. The fresh interpreter imports `replay._video_worker` without
+``replay/__init__`` (which imports the whole replay engine) and receives the model pickled
+(``pickle.dumps(MjModel)``, 5 MB for aoustin7's scene with its skybox).
 """
 
 from __future__ import annotations
@@ -148,6 +150,8 @@ def _fork(job: worker.Job) -> _Worker:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
             _close_inherited({req_r, out_w})
             os.dup2(2, 1)
+            # fresh stream objects: a parent thread may have held the old ones' locks
+            sys.stdout = sys.stderr = open(2, "w", buffering=1, closefd=False)  # noqa: SIM115
             worker.serve(job, req_r, out_w)
         finally:
             os._exit(0)

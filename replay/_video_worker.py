@@ -8,7 +8,7 @@ its own state, so which process renders it changes no pixel. An error (no OpenGL
 error) is sent back as its type and message, and the process ends.
 
 This module imports only numpy, mujoco, numba (through `replay.fxaa`) and Pillow, never the rest
-of `replay` or `gaitsim`: a fresh interpreter starts it in well under a second.
+of `replay` or `gaitsim`: a fresh interpreter loads only what rendering needs.
 """
 
 from __future__ import annotations

@@ -9,8 +9,9 @@ complete.
 The frames are rendered by separate processes (two by default, `replay._render_pool`), each
 with its own OpenGL context, and written in order; a frame depends only on its own state, so the
 number of processes changes no pixel. By default the scene renders with one sample per pixel and
-each frame is antialiased afterwards (FXAA, `replay.fxaa`): on a CPU renderer this is about three
-times faster than MuJoCo's 4x multisampling and comes close to it (see `render_frames`).
+the edges of its geometry are antialiased afterwards (FXAA, `replay.fxaa`): on a CPU renderer the
+video is about twice as fast as with MuJoCo's 4x multisampling, and close to it (see
+`render_frames`).
 
 Headless rendering needs an OpenGL context without a display. MuJoCo picks its GL backend from
 ``MUJOCO_GL`` when ``mujoco`` is first imported, and ``import gaitsim`` already imports it, so the
@@ -145,13 +146,17 @@ def render_frames(
     frame is drawn, and end when the last one is, or when the iterator is closed (``close()``,
     or garbage-collected) or fails.
 
-    Antialiasing: ``"fxaa"`` renders one sample per pixel and blends the pixels along edges
-    afterwards (`replay.fxaa`); ``"msaa"`` renders with the scene's multisampling
-    (``<visual><quality offsamples=.../>``, MuJoCo's default 4), the frames of MuJoCo's own
-    ``mujoco.Renderer`` bit for bit; ``"none"`` renders one sample per pixel as it is. On 150
-    frames of the demo (aoustin7, 640x480) against ``"msaa"``, ``"fxaa"`` is at PSNR 35.0 dB
-    (mean absolute error 0.62 of 255) where ``"none"`` is at 33.3 dB (0.69), and renders about
-    three times faster on a CPU (Mesa llvmpipe).
+    Antialiasing: ``"fxaa"`` renders one sample per pixel and blends the pixels along the
+    geometry's edges afterwards (`replay.fxaa`); ``"msaa"`` renders with the scene's
+    multisampling (``<visual><quality offsamples=.../>``, MuJoCo's default 4), the frames of
+    MuJoCo's own ``mujoco.Renderer`` bit for bit; ``"none"`` renders one sample per pixel as it
+    is. On the 150 frames of the demo (aoustin7, 640x480) against ``"msaa"``: ``"fxaa"`` PSNR
+    48.3 dB, mean absolute error 0.057 of 255 (4.09 on the 1.3 % of pixels multisampling
+    changes), ``"none"`` 46.6 dB, 0.059 (4.63); the video renders about twice as fast with
+    ``"fxaa"`` as with ``"msaa"`` on a CPU (Mesa llvmpipe, `docs/video_figures.py`).
+
+    A frame depends only on its own state: the scene is updated twice per frame, because
+    MuJoCo places an infinite plane around the camera of the previous update.
 
     Args:
         result: the replay.
@@ -258,8 +263,8 @@ def render_video(
         shadows: render shadows (about 2-5 times slower on a CPU renderer).
         overlay: draw time, step and contact phase (from the measured foot forces).
         camera: the model camera to render through.
-        antialias: ``"fxaa"`` (default), ``"msaa"`` (MuJoCo's multisampling, about three
-            times slower on a CPU) or ``"none"`` (see `render_frames`).
+        antialias: ``"fxaa"`` (default), ``"msaa"`` (MuJoCo's multisampling, about twice as
+            slow on a CPU) or ``"none"`` (see `render_frames`).
         workers: render processes (default: 2, or 1 on a single core).
 
     Returns:
