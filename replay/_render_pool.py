@@ -13,18 +13,19 @@ numba (with the compiled `replay.fxaa` kernel) and Pillow loaded already; a fres
 llvmpipe) the first frame comes 0.6 s after the call when forked (the EGL context, MuJoCo's
 context with its textures, 0.3 s of it mostly Mesa compiling its shaders, and the first frame)
 and 1.6 s from fresh interpreters. Fork is used only where it is safe: on Linux, with the EGL
-backend, and while this process has no EGL display (a child of a process that has initialised
-EGL deadlocks in Mesa's driver: measured). The parent never renders, so a video after a video
-still forks. The forked child closes every descriptor it inherited but its own two pipes
-(another worker's pipe or ffmpeg's stdin held open by a child would keep the reader of that
-pipe waiting), sends its stdout to stderr through fresh stream objects, ignores Ctrl-C (the
-parent stops it), never collects the parent's garbage (``gc.freeze``), touches no lock another
-thread of the parent may hold (it writes to its pipes with ``os.write``, runs no BLAS and no
-numba threading layer, compiles nothing) and ends with ``os._exit``. Python 3.12+ warns about
-forking a process that has threads (Rerun's, the progress display's); that warning is silenced
-here because of these guarantees. The fresh interpreter imports `replay._video_worker` without
-``replay/__init__`` (which imports the whole replay engine) and receives the model pickled
-(``pickle.dumps(MjModel)``, 5 MB for aoustin7's scene with its skybox).
+backend, and while no OpenGL driver is loaded in this process (`gl_driver_loaded`: a child of
+a process that has initialised EGL deadlocks in Mesa's driver, measured). The parent never
+renders, so a video after a video still forks. The forked child closes every descriptor it
+inherited but its own two pipes (another worker's pipe or ffmpeg's stdin held open by a child
+would keep the reader of that pipe waiting), sends its stdout to stderr through fresh stream
+objects, ignores Ctrl-C (the parent stops it), never collects the parent's garbage
+(``gc.freeze``), touches no lock another thread of the parent may hold (it writes to its pipes
+with ``os.write``, runs no BLAS and no numba threading layer, compiles nothing) and ends with
+``os._exit``. Python 3.12+ warns about forking a process that has threads (Rerun's, the
+progress display's); that warning is silenced here because of these guarantees. The fresh
+interpreter imports `replay._video_worker` without ``replay/__init__`` (which imports the whole
+replay engine) and receives the model pickled (``pickle.dumps(MjModel)``, 5 MB for aoustin7's
+scene with its skybox).
 """
 
 from __future__ import annotations
@@ -32,10 +33,10 @@ from __future__ import annotations
 import collections
 import contextlib
 import dataclasses
-import fcntl
 import gc
 import os
 import pickle
+import re
 import selectors
 import signal
 import struct
@@ -51,7 +52,14 @@ import numpy as np
 
 from replay import _video_worker as worker
 
-__all__ = ["AHEAD", "DEPTH", "default_workers", "ordered_frames", "start_method"]
+__all__ = [
+    "AHEAD",
+    "DEPTH",
+    "default_workers",
+    "gl_driver_loaded",
+    "ordered_frames",
+    "start_method",
+]
 
 DEPTH = 2  # frames asked of a process ahead of its answers
 AHEAD = 4  # frames per process that may arrive before their turn
@@ -66,6 +74,7 @@ _BOOT = (
     "from replay import _video_worker\n"
     "_video_worker.main(sys.argv[2:])\n"
 )
+_DRIVERS = re.compile(r"_dri\.so|libnvidia-(egl|gl)core|libOSMesa")  # loaded once GL is initialised
 _ERRORS: dict[str, type[BaseException]] = {
     "FatalError": mujoco.FatalError,
     "ImportError": ImportError,
@@ -87,15 +96,28 @@ def default_workers() -> int:
     return max(1, min(2, cores))
 
 
+def gl_driver_loaded() -> bool:
+    """Whether an OpenGL driver is mapped into this process (Linux).
+
+    EGL loads its driver (Mesa's ``*_dri.so``, NVIDIA's ``libnvidia-eglcore``) when a display
+    is initialised: by `mujoco.Renderer`, by ``import dm_control.mujoco`` (which
+    ``gaitsim.envs`` imports) under ``MUJOCO_GL=egl``, or by any other renderer.
+    """
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return True  # unknown: assume it is
+    return bool(_DRIVERS.search(maps))
+
+
 def start_method() -> str:
     """``"fork"`` where forking a render process is safe (see the module), else ``"spawn"``."""
     if not sys.platform.startswith("linux") or not hasattr(os, "fork"):
         return "spawn"
     if not worker.gl_context_class().__module__.startswith("mujoco.egl"):
         return "spawn"  # GLFW or OSMesa: a forked child would share their state
-    egl = sys.modules.get("mujoco.egl")
-    if egl is not None and getattr(egl, "EGL_DISPLAY", None) is not None:
-        return "spawn"  # this process has rendered: its EGL display cannot be forked
+    if gl_driver_loaded():
+        return "spawn"  # this process has opened an EGL display: it cannot be forked
     return "fork"
 
 
@@ -112,7 +134,9 @@ class _Worker:
 
 def _set_pipe_size(fd: int) -> None:
     """Makes a frames pipe hold a whole frame (Linux; elsewhere the default pipe works too)."""
-    with contextlib.suppress(OSError, AttributeError):
+    with contextlib.suppress(ImportError, OSError, AttributeError):
+        import fcntl  # POSIX
+
         fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
 
 

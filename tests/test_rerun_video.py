@@ -437,6 +437,32 @@ def test_frames_do_not_depend_on_the_render_processes(replay_10):
     assert not np.array_equal(one[0], one[1])
 
 
+_OPENED_EGL = """
+import os, pickle, sys
+os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco
+from replay import _render_pool, video
+result = pickle.loads(open(sys.argv[1], "rb").read())
+assert _render_pool.start_method() == "fork"
+with mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8):  # opens EGL here
+    pass
+assert _render_pool.gl_driver_loaded() and _render_pool.start_method() == "spawn"
+print(len(list(video.render_frames(result, width=64, height=48, fps=2, workers=2))))
+"""
+
+
+def test_a_process_that_opened_egl_renders_through_fresh_interpreters(replay_10, tmp_path):
+    """A child forked after EGL was initialised deadlocks in Mesa: such a process renders
+    through fresh interpreters instead (a fork here would hang past the timeout)."""
+    (tmp_path / "r.pkl").write_bytes(pickle.dumps(replay_10))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    run = subprocess.run(
+        [sys.executable, "-c", _OPENED_EGL, str(tmp_path / "r.pkl")],
+        capture_output=True, text=True, timeout=100, env=env, check=True,
+    )  # fmt: skip
+    assert int(run.stdout) == len(video.frame_samples(replay_10, fps=2))
+
+
 def test_fxaa_is_nearer_msaa_than_no_antialiasing(replay_10):
     """Against 4x multisampling of the same states: FXAA on the geometry edges is nearer than
     no antialiasing, changes only a few pixels, and never a pixel of a flat neighbourhood."""
