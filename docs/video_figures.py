@@ -66,7 +66,8 @@ def _frame_parts(renderer, job, j, data, out, pipe, mjr_read=False) -> list[floa
         mujoco.mjr_readPixels(renderer._raw, renderer._depth, renderer._rect, renderer._con)
         t.append(time.perf_counter())
         cam = renderer._scene.camera[0]
-        fxaa.fxaa_flip(renderer._raw, renderer._depth, out, cam.frustum_near, cam.frustum_far)
+        near, far, ortho = cam.frustum_near, cam.frustum_far, bool(cam.orthographic)
+        fxaa.fxaa_flip(renderer._raw, renderer._depth, out, near, far, ortho)
     else:
         if mjr_read:  # MuJoCo's readback: it resolves the depth buffer too
             mujoco.mjr_readPixels(renderer._raw, None, renderer._rect, renderer._con)

@@ -141,8 +141,9 @@ class Offscreen:
         mujoco.mjr_render(self._rect, self._scene, self._con)
         if self._aa == "fxaa":
             mujoco.mjr_readPixels(self._raw, self._depth, self._rect, self._con)
-            glcam = self._scene.camera[0]
-            fxaa.fxaa_flip(self._raw, self._depth, out, glcam.frustum_near, glcam.frustum_far)
+            cam = self._scene.camera[0]
+            near, far, ortho = cam.frustum_near, cam.frustum_far, bool(cam.orthographic)
+            fxaa.fxaa_flip(self._raw, self._depth, out, near, far, ortho)
         else:
             self.read_colour()
             fxaa.flip(self._raw, out)

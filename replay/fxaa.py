@@ -5,9 +5,10 @@ multisampling (MSAA) does, at a fraction of its cost on a CPU renderer:
 
 1. **Where:** only pixels on a geometry edge, found in the depth buffer: on a plane the
    reciprocal depth ``1/z`` is an affine function of the pixel position (and the depth buffer
-   value ``d`` is affine in ``1/z``), so its second difference across a pixel vanishes on every
-   flat or gently curved surface and jumps at a silhouette or a crease. A pixel whose second
-   difference (along x or along y) exceeds `CREASE` times its ``1/z`` is on an edge. Texture
+   value ``d`` is affine in ``1/z``; in ``z`` for an orthographic camera), so its second
+   difference across a pixel vanishes on every flat or gently curved surface and jumps at a
+   silhouette or a crease. A pixel whose second difference (along x or along y) exceeds
+   `CREASE` times its ``1/z`` (its ``z``) is on an edge. Texture
    detail (the checker floor's lines) and shading are left exactly as rendered, as MSAA leaves
    them (it multisamples coverage, not textures); so is every other pixel.
 2. **How:** Timothy Lottes' FXAA 3.11 ("quality" variant) on those pixels: when the luma of the
@@ -63,12 +64,12 @@ def _depth(depth: np.ndarray, y: int, x: int) -> float:
 
 
 @numba.njit(cache=True)
-def _on_edge(depth: np.ndarray, y: int, x: int, d_inf: float) -> bool:
-    """Whether pixel (y, x) is on a geometry edge (see the module); ``d_inf``: d at 1/z = 0."""
+def _on_edge(depth: np.ndarray, y: int, x: int, a: float, b: float) -> bool:
+    """Whether pixel (y, x) is on a geometry edge (see the module; its scale is ``a + b d``)."""
     d = depth[y, x]
     along_x = abs(_depth(depth, y, x - 1) + _depth(depth, y, x + 1) - 2.0 * d)
     along_y = abs(_depth(depth, y - 1, x) + _depth(depth, y + 1, x) - 2.0 * d)
-    return max(along_x, along_y) > CREASE * (d_inf - d)
+    return max(along_x, along_y) > CREASE * (a + b * d)
 
 
 @numba.njit(cache=True)
@@ -148,24 +149,31 @@ def _blend_into(src, out, y, x, steps):  # noqa: D417
 
 
 @numba.njit(cache=True)
-def _fxaa_edges(src, depth, out, d_inf, steps):  # noqa: D417
+def _fxaa_edges(src, depth, out, a, b, steps):  # noqa: D417
     """Blends the edge pixels of ``src`` into ``out`` (already ``src`` flipped)."""
     h, w = depth.shape
     for y in range(h):
         border = y == 0 or y == h - 1
         for x in range(w):
             if border or x == 0 or x == w - 1:
-                edge = _on_edge(depth, y, x, d_inf)
+                edge = _on_edge(depth, y, x, a, b)
             else:  # the same test without clamping, for the inner pixels
                 d = depth[y, x]
                 along_x = abs(depth[y, x - 1] + depth[y, x + 1] - 2.0 * d)
                 along_y = abs(depth[y - 1, x] + depth[y + 1, x] - 2.0 * d)
-                edge = max(along_x, along_y) > CREASE * (d_inf - d)
+                edge = max(along_x, along_y) > CREASE * (a + b * d)
             if edge:
                 _blend_into(src, out, y, x, steps)
 
 
-def fxaa_flip(src: np.ndarray, depth: np.ndarray, out: np.ndarray, near: float, far: float) -> None:
+def fxaa_flip(
+    src: np.ndarray,
+    depth: np.ndarray,
+    out: np.ndarray,
+    near: float,
+    far: float,
+    orthographic: bool = False,
+) -> None:
     """Antialiases the geometry edges of a frame and flips it upside down (see the module).
 
     Args:
@@ -174,9 +182,14 @@ def fxaa_flip(src: np.ndarray, depth: np.ndarray, out: np.ndarray, near: float, 
         out: the antialiased frame, (h, w, 3) uint8, top row first; must not be ``src``.
         near: the camera's near clipping distance (`mujoco.MjvGLCamera.frustum_near`).
         far: its far clipping distance.
+        orthographic: an orthographic camera (its depth is affine in z, not in 1/z).
     """
     flip(src, out)
-    _fxaa_edges(src, depth, out, far / (far - near), _STEPS)
+    if orthographic:  # z = near + d (far - near): the scale of z is d + near / (far - near)
+        a, b = near / (far - near), 1.0
+    else:  # 1/z is proportional to far / (far - near) - d
+        a, b = far / (far - near), -1.0
+    _fxaa_edges(src, depth, out, a, b, _STEPS)
 
 
 def flip(src: np.ndarray, out: np.ndarray) -> None:

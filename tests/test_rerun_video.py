@@ -498,10 +498,11 @@ def _edge_scene() -> tuple[np.ndarray, np.ndarray]:
     return src, depth
 
 
-def test_fxaa_blends_silhouettes_only():
+@pytest.mark.parametrize("orthographic", [False, True])
+def test_fxaa_blends_silhouettes_only(orthographic):
     src, depth = _edge_scene()
     out = np.empty_like(src)
-    fxaa.fxaa_flip(src, depth, out, 0.01, 100.0)
+    fxaa.fxaa_flip(src, depth, out, 0.01, 100.0, orthographic)
     changed = (out[::-1] != src).any(-1)
     rim = np.zeros_like(changed)  # pixels next to the disc's outline
     disc = depth < 0.97
@@ -510,7 +511,7 @@ def test_fxaa_blends_silhouettes_only():
     assert changed.sum() > 20 and not changed[~rim].any()  # the stripes' edges are untouched
     assert np.abs(out[::-1].astype(int) - src)[changed].max() < 200  # blends, not replacements
     flat = np.full_like(src, 90)
-    fxaa.fxaa_flip(flat, np.full_like(depth, 0.9), out, 0.01, 100.0)
+    fxaa.fxaa_flip(flat, np.full_like(depth, 0.9), out, 0.01, 100.0, orthographic)
     np.testing.assert_array_equal(out, flat)
 
 
