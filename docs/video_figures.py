@@ -9,7 +9,7 @@ On the demo of ``gaitsim bench --only validate`` (aoustin7, 10 steps, 150 frames
    150 frames, after a first pass over them): the state and ``mj_forward``, the two
    ``mjv_updateScene``, ``mjr_render`` up to ``glFinish``, the readback, the antialiasing and
    flip, the overlay, and the frame's trip through a pipe (write and read); for each
-   antialiasing, and for ``"msaa"`` read back by ``mjr_readPixels`` as before;
+   antialiasing;
 2. ``encoder``: ffmpeg's CPU time per frame (all its threads) for mediapy's default H.264
    settings and for the video's (`replay.video._encoder_args`), on the same frames;
 3. ``start``: seconds from `replay.video.render_frames` to its first frame, forked render
@@ -45,9 +45,9 @@ PARTS = ("state+mj_forward", "mjv_updateScene x2", "mjr_render", "readback", "AA
          "overlay", "pipe")  # fmt: skip
 
 
-def _frame_parts(renderer, job, j, data, out, pipe, mjr_read=False) -> list[float]:
-    """The seconds of each of `PARTS` for frame ``j`` (``mjr_read``: MuJoCo's readback)."""
-    from OpenGL import GL
+def _frame_parts(renderer, job, j, data, out, pipe) -> list[float]:
+    """The seconds of each of `PARTS` for frame ``j``."""
+    from OpenGL import GL  # PyOpenGL, mujoco's: glFinish parts the render from its readback
 
     m, t = job.model, [time.perf_counter()]
     data.time, data.qpos[:], data.qvel[:] = job.time[j], job.qpos[j], job.qvel[j]
@@ -69,10 +69,7 @@ def _frame_parts(renderer, job, j, data, out, pipe, mjr_read=False) -> list[floa
         near, far, ortho = cam.frustum_near, cam.frustum_far, bool(cam.orthographic)
         fxaa.fxaa_flip(renderer._raw, renderer._depth, out, near, far, ortho)
     else:
-        if mjr_read:  # MuJoCo's readback: it resolves the depth buffer too
-            mujoco.mjr_readPixels(renderer._raw, None, renderer._rect, renderer._con)
-        else:
-            renderer.read_colour()
+        renderer.read_colour()
         t.append(time.perf_counter())
         fxaa.flip(renderer._raw, out)
     t.append(time.perf_counter())
@@ -88,18 +85,16 @@ def parts(result) -> None:
     """Prints `PARTS` per frame in one process (this one: it renders here), per antialiasing."""
     pipe = os.pipe()
     _render_pool._set_pipe_size(pipe[1])
-    for aa, mjr_read in (*((a, False) for a in worker.ANTIALIAS), ("msaa", True)):
+    for aa in worker.ANTIALIAS:
         job = video._job(result, 640, 480, 30.0, 1.0, False, True, None, aa)
         data, out = mujoco.MjData(job.model), np.empty((480, 640, 3), np.uint8)
         with worker.Offscreen(job.model, 640, 480, job.camera, aa) as r:
-            args = (data, out, pipe, mjr_read)
             for j in range(job.time.size):  # warm-up pass
-                _frame_parts(r, job, j, *args)
-            rows = [_frame_parts(r, job, j, *args) for j in range(job.time.size)]
+                _frame_parts(r, job, j, data, out, pipe)
+            rows = [_frame_parts(r, job, j, data, out, pipe) for j in range(job.time.size)]
         med = 1000 * np.median(rows, axis=0)
         cells = "  ".join(f"{n} {v:.2f}" for n, v in zip(PARTS, med, strict=True))
-        name = aa + (" (mjr_readPixels)" if mjr_read else "")
-        print(f"parts {name} ms/frame: {cells}  total {med.sum():.1f}")
+        print(f"parts {aa} ms/frame: {cells}  total {med.sum():.1f}")
 
 
 def features(result) -> None:

@@ -96,10 +96,8 @@ class Offscreen:
     """An offscreen MuJoCo renderer (the steps of `mujoco.Renderer`) of one process's model.
 
     With ``aa="msaa"`` the scene's multisampling (``<quality offsamples>``, MuJoCo's default 4)
-    is kept and the colour buffer alone is resolved and read (``mjr_readPixels`` also resolves
-    the depth buffer, which costs as much again and is not used here). Otherwise the scene
-    renders with one sample per pixel; ``"fxaa"`` reads the depth too (cheap without
-    multisampling) and antialiases the geometry edges (`replay.fxaa`). The model is changed in
+    is kept. Otherwise the scene renders with one sample per pixel; ``"fxaa"`` reads the depth
+    too (0.3 ms) and antialiases the geometry's edges (`replay.fxaa`). The model is changed in
     place (its ``offsamples`` and its offscreen buffer's size): pass this process's own copy.
     """
 
@@ -150,21 +148,7 @@ class Offscreen:
 
     def read_colour(self) -> None:
         """Reads the rendered colour buffer into the raw frame (bottom row first)."""
-        con = self._con
-        if not con.offSamples:  # no depth asked: mjr_readPixels reads colour only
-            mujoco.mjr_readPixels(self._raw, None, self._rect, con)
-            return
-        from OpenGL import GL  # PyOpenGL, a dependency of mujoco
-
-        w, h = self._rect.width, self._rect.height
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, con.offFBO)
-        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, con.offFBO_r)
-        GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, con.offFBO_r)
-        GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0)
-        GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
-        GL.glReadPixels(0, 0, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE, self._raw)
-        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, con.offFBO)  # as mjr_readPixels leaves it
+        mujoco.mjr_readPixels(self._raw, None, self._rect, self._con)
 
     def close(self) -> None:
         """Frees the GL resources."""
@@ -220,8 +204,6 @@ def prepare(antialias: str, height: int | None) -> None:
         height: the frame height when an overlay is drawn (its font is loaded), else None.
     """
     gl_context_class()  # imports the GL backend's module
-    if antialias == "msaa":
-        from OpenGL import GL  # noqa: F401
     if antialias == "fxaa":
         src = np.zeros((4, 4, 3), np.uint8)
         fxaa.fxaa_flip(src, np.ones((4, 4), np.float32), np.empty_like(src), 0.1, 10.0)
