@@ -10,9 +10,9 @@ is stopped and reaped: none is left behind, running or as a zombie.
 Start method (`start_method`): a child forked from this process (``"fork"``) has mujoco, numpy,
 numba (with the compiled `replay.fxaa` kernel) and Pillow loaded already; a fresh interpreter
 (``"spawn"``) has to import them and load the kernel from numba's cache. On the demo (2 cores,
-llvmpipe) the first frame comes 0.6 s after the call when forked (the EGL context, MuJoCo's
+llvmpipe) the first frame comes 0.4-0.6 s after the call when forked (the EGL context, MuJoCo's
 context with its textures, 0.3 s of it mostly Mesa compiling its shaders, and the first frame)
-and 1.6 s from fresh interpreters. Fork is used only where it is safe: on Linux, with the EGL
+and 1.5-2 s from fresh interpreters. Fork is used only where it is safe: on Linux, with the EGL
 backend, and while no OpenGL driver is loaded in this process (`gl_driver_loaded`: a child of
 a process that has initialised EGL deadlocks in Mesa's driver, measured). The parent never
 renders, so a video after a video still forks. The forked child closes every descriptor it
