@@ -320,14 +320,15 @@ def _reap(w: _Worker, deadline: float) -> None:
             w.process.kill()
             w.process.wait()
         return
-    while time.monotonic() < deadline:
-        pid, _ = os.waitpid(w.pid, os.WNOHANG)
-        if pid:
-            return
-        time.sleep(0.005)
-    with contextlib.suppress(ProcessLookupError):
+    try:
+        while time.monotonic() < deadline:
+            if os.waitpid(w.pid, os.WNOHANG)[0]:
+                return
+            time.sleep(0.005)
         os.kill(w.pid, signal.SIGKILL)
-    os.waitpid(w.pid, 0)
+        os.waitpid(w.pid, 0)
+    except (ChildProcessError, ProcessLookupError):
+        pass  # already reaped (SIGCHLD ignored by the caller)
 
 
 def ordered_frames(job: worker.Job, workers: int, start: str | None = None) -> Iterator[np.ndarray]:
