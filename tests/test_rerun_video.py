@@ -25,7 +25,7 @@ from gaitsim import dynamics, models
 from gaitsim.app import cli, pipelines
 from gaitsim.atomic import atomic_path
 from gaitsim.errors import GaitsimError, TrajectoryError
-from replay import _render_pool, fxaa, rerun_log, video
+from replay import fxaa, rerun_log, video
 
 F32 = 2e-5  # m or quaternion units: poses are stored as float32
 
@@ -422,19 +422,37 @@ def test_video_frames_match_fresh_renders(replay_10, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.mp4"]  # no temporary left
 
 
-def test_frames_do_not_depend_on_the_render_processes(replay_10):
-    """One, two or three processes, forked or fresh interpreters: the same frames, in order."""
-    assert _render_pool.start_method() == "fork"  # no EGL display in this process
-    kw = {"width": 320, "height": 240, "fps": 4}
-    one = np.stack(list(video.render_frames(replay_10, workers=1, **kw)))
-    assert len(one) == len(video.frame_samples(replay_10, fps=4))
-    for workers in (2, 3):
-        np.testing.assert_array_equal(
-            one, list(video.render_frames(replay_10, workers=workers, **kw))
-        )
-    job = video._job(replay_10, 320, 240, 4.0, 1.0, False, True, None, "fxaa")
-    np.testing.assert_array_equal(one, list(_render_pool.ordered_frames(job, 2, "spawn")))
-    assert not np.array_equal(one[0], one[1])
+_SAME_FRAMES = """
+import os, pickle, sys
+os.environ.setdefault("MUJOCO_GL", "egl")
+import numpy as np
+from replay import _render_pool, video
+result = pickle.loads(open(sys.argv[1], "rb").read())
+assert _render_pool.start_method() == "fork"  # a fresh process: no EGL display yet
+kw = {"width": 320, "height": 240, "fps": 4}
+one = np.stack(list(video.render_frames(result, workers=1, **kw)))
+assert len(one) == len(video.frame_samples(result, fps=4))
+for workers in (2, 3):
+    np.testing.assert_array_equal(one, list(video.render_frames(result, workers=workers, **kw)))
+job = video._job(result, 320, 240, 4.0, 1.0, False, True, None, "fxaa")
+np.testing.assert_array_equal(one, list(_render_pool.ordered_frames(job, 2, "spawn")))
+assert not np.array_equal(one[0], one[1])
+print(len(one))
+"""
+
+
+def test_frames_do_not_depend_on_the_render_processes(replay_10, tmp_path):
+    """One, two or three processes, forked or fresh interpreters: the same frames, in order.
+
+    In a fresh interpreter, where forking is safe (an earlier test of this session may have
+    opened EGL here, after which this process renders through fresh interpreters only)."""
+    (tmp_path / "r.pkl").write_bytes(pickle.dumps(replay_10))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    run = subprocess.run(
+        [sys.executable, "-c", _SAME_FRAMES, str(tmp_path / "r.pkl")],
+        capture_output=True, text=True, timeout=200, env=env, check=True,
+    )  # fmt: skip
+    assert int(run.stdout) == len(video.frame_samples(replay_10, fps=4))
 
 
 _OPENED_EGL = """
