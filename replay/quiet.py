@@ -43,6 +43,7 @@ class QuietStepping:
         self.raw = np.zeros((1, nu))
         self.tau = np.zeros(1)
         self.count = np.zeros(4, np.int64)
+        self._steps: dict[int, tuple | None] = {}
 
     @classmethod
     def make(cls, engine) -> QuietStepping | None:
@@ -56,32 +57,48 @@ class QuietStepping:
             return None
         return cls(engine)
 
+    def _step_args(self, engine, kk: int) -> tuple | None:
+        """Step ``kk``'s contact set and the kernel's reference and controller arguments.
+
+        Made once per step; None where the quiet passes do not apply (a passive impact, several
+        phases, a contact set the compiled controller does not cover).
+        """
+        if kk not in self._steps:
+            st = engine.info(kk)
+            args = None
+            if st.phase is not None and st.impact is None:
+                contacts = tuple(st.phase.contacts)
+                cs = engine.controls[0]
+                if cs.select(Phase(contacts, st.row)) is None:
+                    fast = cs.fast
+                    sid, body, root, chain = fast._site_info[contacts[0]]
+                    phase = st.row is not None
+                    args = (contacts, (
+                        st.table, st._ctrl, st.t_rel, st.s_ref if phase else st.t_rel,
+                        st.row if phase else fast._no_row, phase, fast._where, fast.act,
+                        fast.unact, chain, sid, body, root, float(fast.gains.kp),
+                        float(fast.gains.kd),
+                    ))  # fmt: skip
+            self._steps[kk] = args
+        return self._steps[kk]
+
     def run(self, engine) -> None:
         """Takes the copy's quiet passes from its current state (none where they do not apply)."""
         kk = int(engine.k[0])
-        st = engine.info(kk)
-        if st.phase is None or st.impact is not None:
+        args = self._step_args(engine, kk)
+        if args is None:
             return
-        contacts = tuple(st.phase.contacts)
-        cs = engine.controls[0]
-        if cs.select(Phase(contacts, st.row)) is not None:
-            return
-        window, watch, after = engine.quiet_window(0, kk, st)
-        fast = cs.fast
-        sid, body, root, chain = fast._site_info[contacts[0]]
-        phase = st.row is not None
-        row = st.row if phase else fast._no_row
+        contacts, step_args = args
+        window, watch, after = engine.quiet_window(0, kk, engine.info(kk))
         rec = engine.runs[0].record
         c = self.count
         while True:
             c[:] = (engine.since[0], engine.clipped[0], engine.samples[0], rec.size)
             first = rec.size
             code = kernels.quiet_steps(
-                self.ptrs, self.warn, self.warn_out, self.data_ctrl, *self.kin, st.table,
-                st._ctrl, st.t_rel, st.s_ref if phase else st.t_rel, row, phase, fast._where,
-                fast.act, fast.unact, chain, sid, body, root, float(fast.gains.kp),
-                float(fast.gains.kd), engine.bounds[0][0], engine.bounds[1][0], window, watch,
-                after, int(engine.options.control_every), engine.ctrl[0], c, rec.state,
+                self.ptrs, self.warn, self.warn_out, self.data_ctrl, *self.kin, *step_args,
+                engine.bounds[0][0], engine.bounds[1][0], window, watch, after,
+                int(engine.options.control_every), engine.ctrl[0], c, rec.state,
                 rec.qref, rec.ctrl, rec.step, kk, self.x, self.u, self.raw, self.tau,
             )  # fmt: skip
             engine.since[0], engine.clipped[0], engine.samples[0] = c[0], c[1], c[2]

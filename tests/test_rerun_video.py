@@ -422,12 +422,25 @@ def test_video_frames_match_fresh_renders(replay_10, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.mp4"]  # no temporary left
 
 
+def _in_fresh_interpreter(script: str, result, tmp_path, timeout: float) -> str:
+    """Runs ``script`` in a new Python process with ``result`` unpickled as ``result``."""
+    (tmp_path / "r.pkl").write_bytes(pickle.dumps(result))
+    prelude = (
+        "import os, pickle, sys\n"
+        "os.environ.setdefault('MUJOCO_GL', 'egl')\n"
+        "result = pickle.loads(open(sys.argv[1], 'rb').read())\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    run = subprocess.run(
+        [sys.executable, "-c", prelude + script, str(tmp_path / "r.pkl")],
+        capture_output=True, text=True, timeout=timeout, env=env, check=True,
+    )  # fmt: skip
+    return run.stdout
+
+
 _SAME_FRAMES = """
-import os, pickle, sys
-os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 from replay import _render_pool, video
-result = pickle.loads(open(sys.argv[1], "rb").read())
 assert _render_pool.start_method() == "fork"  # a fresh process: no EGL display yet
 kw = {"width": 320, "height": 240, "fps": 4}
 one = np.stack(list(video.render_frames(result, workers=1, **kw)))
@@ -446,21 +459,13 @@ def test_frames_do_not_depend_on_the_render_processes(replay_10, tmp_path):
 
     In a fresh interpreter, where forking is safe (an earlier test of this session may have
     opened EGL here, after which this process renders through fresh interpreters only)."""
-    (tmp_path / "r.pkl").write_bytes(pickle.dumps(replay_10))
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-    run = subprocess.run(
-        [sys.executable, "-c", _SAME_FRAMES, str(tmp_path / "r.pkl")],
-        capture_output=True, text=True, timeout=200, env=env, check=True,
-    )  # fmt: skip
-    assert int(run.stdout) == len(video.frame_samples(replay_10, fps=4))
+    out = _in_fresh_interpreter(_SAME_FRAMES, replay_10, tmp_path, timeout=200)
+    assert int(out) == len(video.frame_samples(replay_10, fps=4))
 
 
 _OPENED_EGL = """
-import os, pickle, sys
-os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco
 from replay import _render_pool, video
-result = pickle.loads(open(sys.argv[1], "rb").read())
 assert _render_pool.start_method() == "fork"
 with mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8):  # opens EGL here
     pass
@@ -472,13 +477,8 @@ print(len(list(video.render_frames(result, width=64, height=48, fps=2, workers=2
 def test_a_process_that_opened_egl_renders_through_fresh_interpreters(replay_10, tmp_path):
     """A child forked after EGL was initialised deadlocks in Mesa: such a process renders
     through fresh interpreters instead (a fork here would hang past the timeout)."""
-    (tmp_path / "r.pkl").write_bytes(pickle.dumps(replay_10))
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-    run = subprocess.run(
-        [sys.executable, "-c", _OPENED_EGL, str(tmp_path / "r.pkl")],
-        capture_output=True, text=True, timeout=100, env=env, check=True,
-    )  # fmt: skip
-    assert int(run.stdout) == len(video.frame_samples(replay_10, fps=2))
+    out = _in_fresh_interpreter(_OPENED_EGL, replay_10, tmp_path, timeout=100)
+    assert int(out) == len(video.frame_samples(replay_10, fps=2))
 
 
 def test_fxaa_is_nearer_msaa_than_no_antialiasing(replay_10):

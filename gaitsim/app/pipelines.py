@@ -347,6 +347,11 @@ def replay_verdict(
             f"{prefix}_cause": "other",
             f"{prefix}_first_failing": "",
         }
+    return verdict_fields(res, prefix)
+
+
+def verdict_fields(res: Any, prefix: str) -> dict[str, Any]:
+    """The `replay_verdict` fields of a finished `replay.ReplayResult`."""
     failure = res.failure
     if not res.passed and not failure:
         names = dict.fromkeys(f"{c.source}:{c.name}" for c in res.failed_checks())
@@ -391,7 +396,9 @@ def roussel_verdict(trajectory: GaitTrajectory) -> dict[str, Any]:
         "tracking_max_rad": rep["tracking"]["max_rad"],
         "J_replay": roussel.paper_cost(res.t, res.ctrl) if res.t.size > 1 else float("nan"),
         "controllers": {
-            prefix: replay_verdict(trajectory, 1, controller=name, prefix=prefix, clock="time")
+            prefix: verdict_fields(res, prefix)
+            if name == "computed-torque"  # the replay above
+            else replay_verdict(trajectory, 1, controller=name, prefix=prefix, clock="time")
             for prefix, name in ROUSSEL_CONTROLLERS.items()
         },
     }
