@@ -42,7 +42,14 @@ from replay.control import ControlSet
 from replay.controller import Gains, default_gains
 from replay.engine import Engine
 from replay.perturb import Perturbation
-from replay.sim import ReplayOptions, ReplayResult, initial_state, load_bipeds, result_of
+from replay.sim import (
+    ReplayOptions,
+    ReplayResult,
+    initial_state,
+    load_bipeds,
+    resolved,
+    result_of,
+)
 
 __all__ = ["BatchResult", "CopyResult", "replay_batch"]
 
@@ -149,7 +156,8 @@ def replay_batch(
     nthread: int = 0,
     chunk: int = 512,
     control_every: int = 1,
-    controller: str = "computed-torque",
+    controller: str = "auto",
+    reanchor: bool = True,
     log_inputs: bool = False,
 ) -> BatchResult:
     """Replays one perturbed copy of ``trajectory`` per perturbation, all in one batch.
@@ -168,6 +176,7 @@ def replay_batch(
             size. The results do not depend on it; the speed does.
         control_every: control decimation (`replay.ReplayOptions.control_every`).
         controller: the controller of every copy (`replay.ReplayOptions.controller`).
+        reanchor: `replay.ReplayOptions.reanchor`.
         log_inputs: keep what the copies were given (`BatchResult.inputs`).
 
     Returns:
@@ -184,6 +193,7 @@ def replay_batch(
         gains=gains or default_gains(),
         control_every=control_every,
         controller=controller,
+        reanchor=reanchor,
     )
     perts = [Perturbation() if p is None else p for p in perturbations]
     n = len(perts)
@@ -203,6 +213,7 @@ def replay_batch(
                 chunk=chunk,
                 control_every=control_every,
                 controller=controller,
+                reanchor=reanchor,
                 log_inputs=log_inputs,
             )
             for lo in range(0, n, chunk)
@@ -227,6 +238,7 @@ def replay_batch(
 def _run(trajectory, perts, options, record, nthread, wall0, log_inputs) -> BatchResult:
     """One batch of copies through the engine."""
     nominal, _ = load_bipeds(trajectory, options.friction, None)
+    options = resolved(options, trajectory)
     mu = dynamics.floor_friction(nominal)
     # (simulated biped, controller's ControlSet) per distinct model perturbation
     variants: dict[tuple, tuple] = {}

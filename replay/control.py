@@ -37,7 +37,29 @@ from replay.soft_contact import SoftContactComputedTorque
 from replay.steps import StepInfo
 from replay.wbc import SoftWholeBody, WholeBodyQP
 
-__all__ = ["ControlSet", "Controller", "Phase", "ReferenceSample", "control_group"]
+__all__ = [
+    "ControlSet",
+    "Controller",
+    "Phase",
+    "ReferenceSample",
+    "control_group",
+    "default_controller",
+]
+
+#: the controllers that track the floating base (and so read the reference's hip position)
+BASE_TRACKING = ("wbc", "wbc-soft")
+
+
+def default_controller(biped: Biped) -> str:
+    """The controller ``"auto"`` stands for on ``biped``, chosen by measurement.
+
+    ``"wbc-soft"`` for a biped with flat feet (kaddar9: on the 37 committed cyclic optima that
+    pass their fine-grid re-check it holds every check for 10 steps on 13, computed torque on
+    9, a subset of the 13), ``"computed-torque"`` for point feet (the aoustin7 demo gait holds
+    under computed torque and falls at step 3 under ``"wbc-soft"``; the roussel4 steps agree
+    under all controllers). See the model cards.
+    """
+    return "wbc-soft" if biped.zmp_feet else "computed-torque"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,17 +171,22 @@ def control_group(
     fresh: np.ndarray,
     held: np.ndarray,
     bounds: tuple[np.ndarray, np.ndarray],
+    shift: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
     """Torques of the copies ``g`` of step ``st``, ``tau`` (s) into it.
 
     Copies where ``fresh`` is False keep their ``held`` torques (control decimation);
-    ``bounds`` are every copy's (lower, upper) torque bounds, (n_all, nu) each.
+    ``bounds`` are every copy's (lower, upper) torque bounds, (n_all, nu) each; ``shift``
+    (n,), where given, moves each copy's reference hip x by that much (the step's reference
+    re-anchored at the actual foothold, `replay.engine.Engine`).
 
     Returns:
         ``(qpos_ref (n, nq), ctrl (n, nu), clipped (n,), contact set of each copy)``.
     """
     kin = _kinematics(fields, g, view, own)
     qr, vr, ar, ur = st.lookup(kin.qpos, tau)
+    if shift is not None:  # the reference moved to the actual foothold (`Engine.shift`)
+        qr[:, st.x_index] += shift
     if st.phase is not None:
         sets = {tuple(st.phase.contacts): np.arange(g.size)}
         per_copy = [tuple(st.phase.contacts)] * g.size

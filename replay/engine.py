@@ -26,7 +26,7 @@ import numpy as np
 from gaitsim import models
 from gaitsim.errors import GaitsimError, PhysicsDivergenceError
 from gaitsim.trajectory import GaitTrajectory
-from replay.control import ControlSet, control_group
+from replay.control import BASE_TRACKING, ControlSet, control_group
 from replay.perturb import Perturbation, apply_push
 from replay.record import Recorder
 from replay.reset import ResetRecord, apply_impact, apply_reset, ideal_reset
@@ -123,6 +123,9 @@ class Engine:
         self.first = np.zeros(n, int)  # the record's first sample of the copy's current step
         self.active = np.ones(n, bool)
         self.impacted = np.zeros(n, bool)  # the passive impact of the current step happened
+        # the base-tracking controllers' reference hip x, moved to the actual foothold per step
+        self.retarget = options.reanchor and options.controller in BASE_TRACKING
+        self.shift = np.zeros(n)
         self.pushed = np.array([p is None or p.push_impulse == 0.0 for p in perturbations])
         self.push_step = np.array([0 if p is None else p.push_step for p in perturbations])
         self.push_phase = np.array([0.0 if p is None else p.push_phase for p in perturbations])
@@ -167,6 +170,9 @@ class Engine:
         self.k[i] += 1
         self.start[i] = t
         self.impacted[i] = False
+        if self.retarget and self.k[i] < self.options.steps:  # `ReplayOptions.reanchor`
+            sid, x_ref = self.info(int(self.k[i])).foothold
+            self.shift[i] = self.backend.fields["site_xpos"][i, sid, 0] - x_ref
 
     def run(self) -> list[CopyRun]:
         """Steps every copy until it completes its steps or ends early."""
@@ -360,7 +366,7 @@ class Engine:
         fresh = self.since[g] % every == 0 if every > 1 else self.every_step[: g.size]
         qref, ctrl, clip, held = control_group(
             st, g, tau, be.fields, self.view, self.own, self.controls, fresh, self.ctrl,
-            self.bounds,
+            self.bounds, shift=self.shift[g] if self.retarget else None,
         )  # fmt: skip
         bad = ~(np.max(np.abs(ctrl), axis=1) <= _CTRL_ABSURD)  # NaN or beyond the bound
         if bad.any():

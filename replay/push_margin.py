@@ -30,6 +30,7 @@ from gaitsim.errors import TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
 from replay.batch import replay_batch
 from replay.perturb import Perturbation
+from replay.sim import resolved
 
 __all__ = ["LADDER", "PushMargin", "mid_single_support", "push_margin"]
 
@@ -109,6 +110,7 @@ def _survived(trajectory, pushes, options, push_step, push_phase, nthread) -> li
         nthread=nthread,
         control_every=options.control_every,
         controller=options.controller,
+        reanchor=options.reanchor,
     )
     return [c.survived for c in run.copies]
 
@@ -171,6 +173,7 @@ def push_margin(
         TrajectoryError: a ``pulse`` reset, a push step outside the run, or a bad ladder.
     """
     t0 = time.perf_counter()
+    options = resolved(options, trajectory)  # the report names the controller "auto" chose
     steps = int(options.steps)
     if push_step is None:
         push_step = 1 if steps > 1 else 0

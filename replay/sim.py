@@ -21,7 +21,7 @@ from gaitsim.errors import TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
 from replay import reference_checks
 from replay.backends import SingleBackend
-from replay.control import ControlSet
+from replay.control import ControlSet, default_controller
 from replay.controller import Gains, default_gains
 from replay.engine import CopyRun, Engine
 from replay.perturb import Perturbation, perturb_model, perturb_state
@@ -32,7 +32,7 @@ from replay.steps import phase_variable
 
 __all__ = ["ReplayOptions", "ReplayResult", "Simulated", "replay", "simulate"]
 
-CONTROLLERS = ("computed-torque", "feedforward", "wbc", "wbc-soft")
+CONTROLLERS = ("auto", "computed-torque", "feedforward", "wbc", "wbc-soft")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,7 +56,10 @@ class ReplayOptions:
             joints become functions of the unactuated angle, Aoustin & Formal'skii's "driven
             angles as functions of the undriven angle"), or ``"auto"``: phase in underactuated
             point-foot single support, time otherwise.
-        controller: ``"computed-torque"`` (contact-consistent inverse dynamics at the simulated
+        controller: ``"auto"`` (the default: the controller that holds the most committed
+            gaits of the model's kind, `replay.control.default_controller`: ``"wbc-soft"`` on
+            flat feet, ``"computed-torque"`` on point feet; the result's options name the one
+            used), ``"computed-torque"`` (contact-consistent inverse dynamics at the simulated
             state: `replay.controller.ComputedTorque` on one contact point,
             `replay.soft_contact.SoftContactComputedTorque`, MuJoCo's own soft contacts, on
             more than one) or ``"feedforward"`` (the reference's
@@ -69,6 +72,14 @@ class ReplayOptions:
             copy and its torques are held in between (default 1: every step; 1 is the replay
             without decimation, bit for bit). The events (touchdowns, falls, resets) are still
             tested at every physics step.
+        reanchor: for the controllers that track the floating base (``"wbc"``,
+            ``"wbc-soft"``): each step's reference is moved horizontally to where its stance
+            point actually stands at the step's start (the front heel that landed, a point
+            foot), so the hip is tracked over the actual foothold and not over the reference's.
+            Without it, a foot placed a few millimetres short makes the base task pull the hip
+            towards a point the legs cannot reach, and the error grows with every step
+            (measured on kaddar9: see its card). The joint-space controllers do not read the
+            reference's hip position; for them it changes nothing.
     """
 
     steps: int = 10
@@ -79,12 +90,15 @@ class ReplayOptions:
     clock: str = "auto"
     strict: bool = False
     perturbation: Perturbation | None = None
-    controller: str = "computed-torque"
+    controller: str = "auto"
     control_every: int = 1
+    reanchor: bool = True
 
     def __post_init__(self) -> None:
         if self.clock not in ("auto", "time", "phase"):
             raise TrajectoryError(f"clock must be 'auto', 'time' or 'phase', got {self.clock!r}")
+        if not isinstance(self.reanchor, bool):
+            raise TrajectoryError(f"reanchor must be True or False, got {self.reanchor!r}")
         if self.controller not in CONTROLLERS:
             raise TrajectoryError(
                 f"controller must be one of {list(CONTROLLERS)}, got {self.controller!r}"
@@ -364,6 +378,7 @@ def replay(
     """
     options = dataclasses.replace(options or ReplayOptions(), **kwargs)
     wall0 = time.perf_counter()
+    options = resolved(options, trajectory)
     sim = simulate(trajectory, options)
     reference = reference_checks.check_reference(trajectory, sim.biped, mu=sim.mu)
     return result_of(sim.run, sim.biped, options, reference, mu=sim.mu, wall0=wall0)
@@ -379,6 +394,14 @@ class Simulated:
     mu: float
 
 
+def resolved(options: ReplayOptions, trajectory: GaitTrajectory) -> ReplayOptions:
+    """``options`` with ``controller="auto"`` replaced by the controller it stands for."""
+    if options.controller != "auto":
+        return options
+    biped = models.load_model(trajectory.model, **trajectory.variant)
+    return dataclasses.replace(options, controller=default_controller(biped))
+
+
 def simulate(trajectory: GaitTrajectory, options: ReplayOptions) -> Simulated:
     """The stepping part of `replay`: the engine's run of one copy, with its record.
 
@@ -390,6 +413,7 @@ def simulate(trajectory: GaitTrajectory, options: ReplayOptions) -> Simulated:
         raise TrajectoryError(
             "steps > 1 needs a trajectory with a cyclic relabelling, got cyclic=None"
         )
+    options = resolved(options, trajectory)
     pert = options.perturbation
     if pert is not None and pert.is_identity():
         pert = None

@@ -42,6 +42,8 @@ class StepInfo:
     table: np.ndarray  # reference (qpos | qvel | qacc) per sample
     row_terms: list  # the nonzero (index, coefficient) of row
     impact: Impact | None = None  # a passive impact within the step
+    foothold: tuple = ()  # (site id of the stance point held over the step, its reference x)
+    x_index: int = -1  # the qpos index of the root's horizontal position
     _ctrl: np.ndarray | None = None  # the reference torques, contiguous
 
     @classmethod
@@ -69,7 +71,9 @@ class StepInfo:
             table,
             terms,
             Impact.find(ref),
-            np.ascontiguousarray(ref.ctrl, float),
+            _ctrl=np.ascontiguousarray(ref.ctrl, float),
+            foothold=_foothold(biped, ref),
+            x_index=biped.root_index("x"),
         )
 
     def reference_time(self, qpos: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -117,6 +121,24 @@ class StepInfo:
         """The contact set the reference holds at ``tau_ref``."""
         ph = self.phase or self.ref.phase_at(self.ref.t[0] + min(tau_ref, self.duration))
         return tuple(ph.contacts)
+
+
+def _foothold(biped: models.Biped, ref: GaitTrajectory) -> tuple[int, float]:
+    """The contact point a step stands on throughout (its site id) and its reference x, m.
+
+    The first contact of the step's first phase that the last phase still holds (kaddar9: the
+    front heel that landed at the step's start; a point foot: its stance point).
+    """
+    import mujoco
+
+    first, last = ref.phases[0].contacts, ref.phases[-1].contacts
+    site = next((c for c in first if c in last), last[0])
+    m = biped.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = ref.qpos[0]
+    mujoco.mj_kinematics(m, d)
+    sid = m.site(site).id
+    return sid, float(d.site_xpos[sid][0])
 
 
 @dataclasses.dataclass(frozen=True)

@@ -264,24 +264,28 @@ def test_replay_impact_map_is_the_optimisers(active_gait):
     assert rear[:, 1].min() >= -1e-8
 
 
-def test_replay_of_active_optimum_holds_every_check():
-    """The active optimum at 0.6 m/s in MuJoCo for N = 10 steps under computed torque: every
-    check holds (its worst slip 0.87 mm against the 2 mm of `no_slip`).
+@pytest.mark.parametrize("controller", ["auto", "computed-torque"])
+def test_replay_of_active_optimum_holds_every_check(controller):
+    """The active optimum at 0.6 m/s in MuJoCo for N = 10 steps: every check holds under the
+    default controller (``"auto"``: the soft-contact whole-body controller on flat feet) and
+    under computed torque (its worst slip 0.87 mm against the 2 mm of `no_slip`).
 
-    The controller plans with MuJoCo's soft contacts (`replay.soft_contact`) in double support
+    Computed torque plans with MuJoCo's soft contacts (`replay.soft_contact`) in double support
     and on the flat foot; each toe impact is the rigid impact map at the actual touchdown. (The
-    1 m/s optimum is marginal: 2.08 mm of slip at step 1, so it fails `no_slip` by 0.08 mm.)
+    1 m/s optimum is marginal under it: 2.08 mm of slip at step 1, so it fails `no_slip` by
+    0.08 mm.)
     """
     from replay.sim import replay
 
     gait = cyclic.optimize(cyclic.problem_for("active", speed=0.6))
     assert gait.cost == pytest.approx(251.94, rel=1e-3)  # the best of the committed multi-start
     traj = gait.trajectory(refine=10)
-    res = replay(traj, steps=10)
+    res = replay(traj, steps=10, controller=controller)
     failed = [(c.name, c.step, c.detail) for c in res.checks if not c.passed]
     assert res.passed and not failed, failed
     assert res.steps_completed == 10 and not res.fell
-    assert res.report()["options"]["controller"] == "computed-torque"
+    used = "wbc-soft" if controller == "auto" else controller
+    assert res.report()["options"]["controller"] == used
     # one toe impact per step, within a few milliseconds of the reference's
     impacts = [r for r in res.resets if r.mode == "impact"]
     assert [r.step for r in impacts] == list(range(10))

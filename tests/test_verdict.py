@@ -163,7 +163,8 @@ def test_a_kaddar9_start_point_fails_the_reference(kaddar9_start):
     assert v.simulation_cause.first.check == first_sim.name
     line = v.line()
     assert line.startswith(f"verdict: the gait itself is inconsistent (reference:{first.name}")
-    assert "the simulation failed under computed-torque" in line
+    assert res.options.controller == "wbc-soft"  # "auto" on flat feet
+    assert "the simulation failed under wbc-soft" in line
     # the sweep-row fields
     row = pipelines.replay_verdict(kaddar9_start, 2, prefix="replay_ct")
     assert row["replay_ct_cause"] == "reference" and row["replay_ct_passed"] is False
@@ -177,7 +178,7 @@ def test_an_optimised_kaddar9_gait_failing_in_simulation_names_its_first_failing
 
     gait, _ = sweep.solve_cyclic("bound", 0.6, maxiter=200, starts=1)
     traj = gait.trajectory()
-    res = replay.replay(traj, steps=4)
+    res = replay.replay(traj, steps=4, controller="computed-torque")
     v = res.verdict()
     sim = [c for c in res.checks if c.source == "simulation"]
     first = verdict_mod.first_failing(sim)
@@ -194,7 +195,8 @@ def test_an_optimised_kaddar9_gait_failing_in_simulation_names_its_first_failing
     else:
         assert v.cause.kind == "reference"
     if res.fell:  # no push margin for a gait that does not survive unpushed
-        pm = push_margin(traj, replay.ReplayOptions(steps=4), unpushed=False)
+        opts = replay.ReplayOptions(steps=4, controller="computed-torque")
+        pm = push_margin(traj, opts, unpushed=False)
         assert pm.forward is None and pm.backward is None and pm.copies == 0
         assert "none (the unpushed replay does not survive)" in res.verdict(pm).line()
 

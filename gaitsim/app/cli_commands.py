@@ -193,6 +193,7 @@ def _replay_options(args: argparse.Namespace):
         friction=args.friction,
         clock=args.clock,
         controller=args.controller,
+        reanchor=args.reanchor,
     )
 
 
@@ -331,8 +332,17 @@ def replay_arguments(p: argparse.ArgumentParser) -> None:
         "--controller",
         default=d("controller"),
         choices=list(CONTROLLERS),
-        help="computed torque at the simulated state, or the reference torques plus PD"
+        help="auto: the controller that holds the most committed gaits of the model's kind"
+        " (wbc-soft on flat feet, computed-torque on point feet); computed torque at the"
+        " simulated state; the reference torques plus PD; or a whole-body controller"
         " (default: %(default)s)",
+    )
+    p.add_argument(
+        "--no-reanchor",
+        dest="reanchor",
+        action="store_false",
+        help="whole-body controllers: track the hip over the reference's footholds, not over"
+        " the actual ones, for comparison (default: over the actual footholds)",
     )
 
 

@@ -387,7 +387,7 @@ def roussel_verdict(trajectory: GaitTrajectory) -> dict[str, Any]:
     from gaitsim.gaits import roussel
     from replay.sim import replay
 
-    res = replay(trajectory, steps=1, clock="time")
+    res = replay(trajectory, steps=1, clock="time", controller="computed-torque")
     rep = res.report()
     return {
         "passed": bool(res.passed),

@@ -242,12 +242,19 @@ def _cyclic_point(
 
 
 def cyclic_verdicts(traj: Any, steps: int) -> dict[str, Any]:
-    """The replay verdicts of a cyclic optimum under the three controllers (sweep-row fields)."""
+    """The replay verdicts of a cyclic optimum under the four controllers (sweep-row fields).
+
+    ``replay_*``: computed torque; ``replay_ff_*``: the reference torques plus PD;
+    ``replay_wbc_*``: the rigid-contact whole-body QP; ``replay_wbcs_*``: the soft-contact
+    whole-body controller, the default (``"auto"``) on kaddar9's flat feet.
+    """
     return {
-        **pipelines.replay_verdict(traj, steps),
+        **pipelines.replay_verdict(traj, steps, controller="computed-torque"),
         # the same gait under the reference torques plus PD (replay.feedforward)
         **pipelines.replay_verdict(traj, steps, controller="feedforward", prefix="replay_ff"),
-        # and under the soft-contact whole-body QP (replay.wbc.SoftWholeBody)
+        # under the rigid-contact whole-body QP (replay.wbc.WholeBodyQP)
+        **pipelines.replay_verdict(traj, steps, controller="wbc", prefix="replay_wbc"),
+        # and under the soft-contact whole-body controller (replay.wbc.SoftWholeBody)
         **pipelines.replay_verdict(traj, steps, controller="wbc-soft", prefix="replay_wbcs"),
     }
 
