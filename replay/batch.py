@@ -39,7 +39,7 @@ from gaitsim.trajectory import GaitTrajectory
 from replay import reference_checks
 from replay.backends import BatchBackend, BatchView
 from replay.control import ControlSet
-from replay.controller import Gains, default_gains
+from replay.controller import Gains
 from replay.engine import Engine
 from replay.perturb import Perturbation
 from replay.sim import (
@@ -167,7 +167,7 @@ def replay_batch(
         perturbations: one per copy (None: unperturbed).
         steps: chained steps each copy must complete (>= 1).
         friction: floor friction override for every copy, or None.
-        gains: computed-torque gains (default `replay.default_gains`).
+        gains: the controller's gains (None: its own, `replay.ReplayOptions.gains`).
         clock: ``"auto"``, ``"time"`` or ``"phase"`` (`replay.ReplayOptions`).
         record: indices of the copies whose samples are kept (and checked, `CopyResult.
             replay_result`).
@@ -190,7 +190,7 @@ def replay_batch(
         steps=steps,
         friction=friction,
         clock=clock,
-        gains=gains or default_gains(),
+        gains=gains,
         control_every=control_every,
         controller=controller,
         reanchor=reanchor,

@@ -21,7 +21,7 @@ from gaitsim.errors import TrajectoryError
 from gaitsim.trajectory import GaitTrajectory
 from replay import reference_checks
 from replay.backends import SingleBackend
-from replay.control import ControlSet, default_controller
+from replay.control import BASE_TRACKING, ControlSet, default_controller
 from replay.controller import Gains, default_gains
 from replay.engine import CopyRun, Engine
 from replay.perturb import Perturbation, perturb_model, perturb_state
@@ -29,6 +29,7 @@ from replay.record import derive
 from replay.reset import solve_reset
 from replay.run_checks import segments, simulation_checks, takeoffs
 from replay.steps import phase_variable
+from replay.wbc import default_task_gains
 
 __all__ = ["ReplayOptions", "ReplayResult", "Simulated", "replay", "simulate"]
 
@@ -43,7 +44,10 @@ class ReplayOptions:
         steps: chained steps to replay (>= 1).
         reset: ``"ideal"`` (Dirac impulses written into qvel) or ``"pulse"``.
         pulse_width: width of each torque pulse in ``pulse`` mode, s.
-        gains: computed-torque gains (`replay.controller.default_gains`).
+        gains: the controller's PD gains; None (the default): the controller's own,
+            `replay.controller.default_gains` (K_p 400, K_d 40) for computed torque and
+            feedforward, `replay.wbc.default_task_gains` (1600, 80) for the whole-body
+            controllers' tracking task (the result's options give the gains used).
         friction: floor friction override (also used by the impulsive solve and the checks);
             None keeps the model's.
         strict: raise `PhysicsDivergenceError` on a MuJoCo warning instead of ending the run
@@ -85,7 +89,7 @@ class ReplayOptions:
     steps: int = 10
     reset: str = "ideal"
     pulse_width: float = 0.002
-    gains: Gains = dataclasses.field(default_factory=default_gains)
+    gains: Gains | None = None
     friction: float | None = None
     clock: str = "auto"
     strict: bool = False
@@ -395,11 +399,20 @@ class Simulated:
 
 
 def resolved(options: ReplayOptions, trajectory: GaitTrajectory) -> ReplayOptions:
-    """``options`` with ``controller="auto"`` replaced by the controller it stands for."""
-    if options.controller != "auto":
+    """``options`` with ``controller="auto"`` and ``gains=None`` made concrete.
+
+    ``"auto"`` becomes the controller it stands for (`replay.control.default_controller`) and
+    None the gains of that controller (`ReplayOptions.gains`).
+    """
+    controller, gains = options.controller, options.gains
+    if controller == "auto":
+        biped = models.load_model(trajectory.model, **trajectory.variant)
+        controller = default_controller(biped)
+    if gains is None:
+        gains = default_task_gains() if controller in BASE_TRACKING else default_gains()
+    if controller == options.controller and gains is options.gains:
         return options
-    biped = models.load_model(trajectory.model, **trajectory.variant)
-    return dataclasses.replace(options, controller=default_controller(biped))
+    return dataclasses.replace(options, controller=controller, gains=gains)
 
 
 def simulate(trajectory: GaitTrajectory, options: ReplayOptions) -> Simulated:

@@ -22,9 +22,10 @@ def test_every_planned_point_is_committed_with_its_keys(name):
     for k in keys:
         rec = json.loads((store / f"{k}.json").read_text())
         assert rec["params"]["starts"] == 8  # the multi-start of issue 18, never fewer
-        if rec["status"] == "ok":  # every optimum carries the verdicts of three controllers
+        if rec["status"] == "ok":  # every optimum carries the verdicts of four controllers
             row = rec["result"]
-            assert {"replay_passed", "replay_ff_passed", "replay_wbcs_passed"} <= set(row)
+            names = {"replay_passed", "replay_ff_passed", "replay_wbc_passed", "replay_wbcs_passed"}
+            assert names <= set(row)
             assert row["starts_feasible"] is None or 0 <= row["starts_feasible"] <= 9
     # and the CSV beside the store lists the same points
     rows = sweep.load_rows(RESULTS / name)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gaitsim import dynamics, models
-from replay.controller import ComputedTorque, ctrl_bounds
+from replay.controller import ComputedTorque, ctrl_bounds, default_gains
 from replay.wbc import WholeBodyQP, default_weights
 
 CASES = [
@@ -79,7 +79,7 @@ def test_without_base_weights_and_active_inequalities_it_is_the_computed_torque(
         contact_kd=0.0,
         f_min=0.0,
     )
-    wbc = WholeBodyQP(biped, weights=weights)
+    wbc = WholeBodyQP(biped, default_gains(), weights=weights)  # computed torque's gains
     ctrl = wbc(data, qr, vr, ar, ("left_tip",))
     reference, _ = ComputedTorque(biped)(data, qr, vr, ar, ("left_tip",))
     fz = wbc.last["forces"]["left_tip"][1]
@@ -113,7 +113,7 @@ def test_soft_whole_body_without_base_weights_is_the_soft_contact_computed_torqu
     data.qpos[biped.joint_index("rootz")] -= 0.002  # 2 mm into the soft floor: loaded contacts
     mujoco.mj_forward(biped.model, data)
     weights = dataclasses.replace(default_weights(), base=0.0, trunk=0.0)
-    ctrl = SoftWholeBody(biped, weights=weights)(data, qr, vr, ar, held)
+    ctrl = SoftWholeBody(biped, default_gains(), weights=weights)(data, qr, vr, ar, held)
     reference = SoftContactComputedTorque(biped)(data, qr, vr, ar)
     assert np.allclose(ctrl, reference, rtol=1e-6, atol=1e-6)
 

@@ -74,28 +74,11 @@ def cyclic_chains(
 #: README's ``gaitsim sweep cyclic`` commands): notebook 02 reads them in full mode with
 #: exactly these keys, and a test checks that every point is committed. Bound and active arms
 #: every 0.1 m/s, passive arms (the costliest: their cyclic conditions are equalities) at four
-#: speeds; the k-scan densest around the first resonance of eq. (23), k = 8.1-8.3 N*m/rad for
-#: the optimum's T = 0.37 s.
+#: speeds; the k-scan every 0.25 N*m/rad from 0 to 10 (the first resonance of eq. (23) is at
+#: k = 8.1-8.3 N*m/rad for the non-resonant optimum's T = 0.37 s).
 COMMITTED_SPEEDS = tuple(round(0.4 + 0.1 * i, 1) for i in range(19))  # 0.4, 0.5, ..., 2.2
 COMMITTED_PASSIVE_SPEEDS = (0.4, 1.0, 1.6, 2.2)
-COMMITTED_KSCAN = (
-    0.0,
-    1.0,
-    2.0,
-    3.0,
-    3.5,
-    3.75,
-    4.0,
-    4.25,
-    4.5,
-    6.0,
-    7.0,
-    7.5,
-    8.0,
-    8.5,
-    9.0,
-    10.0,
-)
+COMMITTED_KSCAN = tuple(0.25 * i for i in range(41))  # 0, 0.25, ..., 10 N*m/rad
 
 
 def committed_cyclic() -> dict[str, list[list[dict[str, Any]]]]:
