@@ -124,7 +124,7 @@ class Engine:
         self.active = np.ones(n, bool)
         self.impacted = np.zeros(n, bool)  # the passive impact of the current step happened
         # the base-tracking controllers' reference hip x, moved to the actual foothold per step
-        self.retarget = options.reanchor and options.controller in BASE_TRACKING
+        self.reanchor = options.reanchor and options.controller in BASE_TRACKING
         self.shift = np.zeros(n)
         self.pushed = np.array([p is None or p.push_impulse == 0.0 for p in perturbations])
         self.push_step = np.array([0 if p is None else p.push_step for p in perturbations])
@@ -170,7 +170,7 @@ class Engine:
         self.k[i] += 1
         self.start[i] = t
         self.impacted[i] = False
-        if self.retarget and self.k[i] < self.options.steps:  # `ReplayOptions.reanchor`
+        if self.reanchor and self.k[i] < self.options.steps:  # `ReplayOptions.reanchor`
             sid, x_ref = self.info(int(self.k[i])).foothold
             self.shift[i] = self.backend.fields["site_xpos"][i, sid, 0] - x_ref
 
@@ -366,7 +366,7 @@ class Engine:
         fresh = self.since[g] % every == 0 if every > 1 else self.every_step[: g.size]
         qref, ctrl, clip, held = control_group(
             st, g, tau, be.fields, self.view, self.own, self.controls, fresh, self.ctrl,
-            self.bounds, shift=self.shift[g] if self.retarget else None,
+            self.bounds, shift=self.shift[g] if self.reanchor else None,
         )  # fmt: skip
         bad = ~(np.max(np.abs(ctrl), axis=1) <= _CTRL_ABSURD)  # NaN or beyond the bound
         if bad.any():
