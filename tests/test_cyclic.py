@@ -264,8 +264,14 @@ def test_replay_impact_map_is_the_optimisers(active_gait):
     assert rear[:, 1].min() >= -1e-8
 
 
+@pytest.fixture(scope="module")
+def active_06():
+    """The active optimum at 0.6 m/s (optimised once for the module)."""
+    return cyclic.optimize(cyclic.problem_for("active", speed=0.6))
+
+
 @pytest.mark.parametrize("controller", ["auto", "computed-torque"])
-def test_replay_of_active_optimum_holds_every_check(controller):
+def test_replay_of_active_optimum_holds_every_check(controller, active_06):
     """The active optimum at 0.6 m/s in MuJoCo for N = 10 steps: every check holds under the
     default controller (``"auto"``: the soft-contact whole-body controller on flat feet) and
     under computed torque (its worst slip 0.87 mm against the 2 mm of `no_slip`).
@@ -277,7 +283,7 @@ def test_replay_of_active_optimum_holds_every_check(controller):
     """
     from replay.sim import replay
 
-    gait = cyclic.optimize(cyclic.problem_for("active", speed=0.6))
+    gait = active_06
     assert gait.cost == pytest.approx(251.94, rel=1e-3)  # the best of the committed multi-start
     traj = gait.trajectory(refine=10)
     res = replay(traj, steps=10, controller=controller)
