@@ -238,7 +238,7 @@ def replay_batch(
 def _run(trajectory, perts, options, record, nthread, wall0, log_inputs) -> BatchResult:
     """One batch of copies through the engine."""
     nominal, _ = load_bipeds(trajectory, options.friction, None)
-    options = resolved(options, trajectory)
+    options = resolved(options, trajectory, nominal)
     mu = dynamics.floor_friction(nominal)
     # (simulated biped, controller's ControlSet) per distinct model perturbation
     variants: dict[tuple, tuple] = {}

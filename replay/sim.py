@@ -382,10 +382,9 @@ def replay(
     """
     options = dataclasses.replace(options or ReplayOptions(), **kwargs)
     wall0 = time.perf_counter()
-    options = resolved(options, trajectory)
     sim = simulate(trajectory, options)
     reference = reference_checks.check_reference(trajectory, sim.biped, mu=sim.mu)
-    return result_of(sim.run, sim.biped, options, reference, mu=sim.mu, wall0=wall0)
+    return result_of(sim.run, sim.biped, sim.options, reference, mu=sim.mu, wall0=wall0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -396,17 +395,22 @@ class Simulated:
     biped: models.Biped
     nominal: models.Biped
     mu: float
+    options: ReplayOptions  # with the controller and gains made concrete (`resolved`)
 
 
-def resolved(options: ReplayOptions, trajectory: GaitTrajectory) -> ReplayOptions:
+def resolved(
+    options: ReplayOptions, trajectory: GaitTrajectory, biped: models.Biped | None = None
+) -> ReplayOptions:
     """``options`` with ``controller="auto"`` and ``gains=None`` made concrete.
 
-    ``"auto"`` becomes the controller it stands for (`replay.control.default_controller`) and
-    None the gains of that controller (`ReplayOptions.gains`).
+    ``"auto"`` becomes the controller it stands for on the trajectory's biped (``biped`` where
+    the caller has it loaded; `replay.control.default_controller`) and None the gains of that
+    controller (`ReplayOptions.gains`).
     """
     controller, gains = options.controller, options.gains
     if controller == "auto":
-        biped = models.load_model(trajectory.model, **trajectory.variant)
+        if biped is None:
+            biped = models.load_model(trajectory.model, **trajectory.variant)
         controller = default_controller(biped)
     if gains is None:
         gains = default_task_gains() if controller in BASE_TRACKING else default_gains()
@@ -426,11 +430,11 @@ def simulate(trajectory: GaitTrajectory, options: ReplayOptions) -> Simulated:
         raise TrajectoryError(
             "steps > 1 needs a trajectory with a cyclic relabelling, got cyclic=None"
         )
-    options = resolved(options, trajectory)
     pert = options.perturbation
     if pert is not None and pert.is_identity():
         pert = None
     biped, nominal = load_bipeds(trajectory, options.friction, pert)
+    options = resolved(options, trajectory, nominal)
     mu = dynamics.floor_friction(nominal)
     data = mujoco.MjData(biped.model)
     initial_state(trajectory, biped, data, pert)
@@ -451,7 +455,7 @@ def simulate(trajectory: GaitTrajectory, options: ReplayOptions) -> Simulated:
         mu=mu,
     )
     (run,) = engine.run()
-    return Simulated(run, biped, nominal, mu)
+    return Simulated(run, biped, nominal, mu, options)
 
 
 # the name the tests and older callers use
