@@ -49,8 +49,8 @@ def _frame_parts(renderer, job, j, data, out, pipe) -> list[float]:
     """The seconds of each of `PARTS` for frame ``j``."""
     from OpenGL import GL  # PyOpenGL, mujoco's: glFinish parts the render from its readback
 
-    m, t = job.model, [time.perf_counter()]
-    data.time, data.qpos[:], data.qvel[:] = job.time[j], job.qpos[j], job.qvel[j]
+    m, f, t = job.view.model, job.frames, [time.perf_counter()]
+    data.time, data.qpos[:], data.qvel[:] = f.time[j], f.qpos[j], f.qvel[j]
     mujoco.mj_forward(m, data)
     t.append(time.perf_counter())
     for _ in range(2):
@@ -62,7 +62,7 @@ def _frame_parts(renderer, job, j, data, out, pipe) -> list[float]:
     mujoco.mjr_render(renderer._rect, renderer._scene, renderer._con)
     GL.glFinish()
     t.append(time.perf_counter())
-    if job.antialias == "fxaa":
+    if job.view.antialias == "fxaa":
         mujoco.mjr_readPixels(renderer._raw, renderer._depth, renderer._rect, renderer._con)
         t.append(time.perf_counter())
         cam = renderer._scene.camera[0]
@@ -73,7 +73,7 @@ def _frame_parts(renderer, job, j, data, out, pipe) -> list[float]:
         t.append(time.perf_counter())
         fxaa.flip(renderer._raw, out)
     t.append(time.perf_counter())
-    worker.draw_overlay(out, job.overlay[j])
+    worker.draw_overlay(out, job.frames.overlay[j])
     t.append(time.perf_counter())
     worker.write_all(pipe[1], out.data)
     _render_pool._read_into(pipe[0], memoryview(np.empty_like(out)).cast("B"))
@@ -87,11 +87,11 @@ def parts(result) -> None:
     _render_pool._set_pipe_size(pipe[1])
     for aa in worker.ANTIALIAS:
         job = video._job(result, 640, 480, 30.0, 1.0, False, True, None, aa)
-        data, out = mujoco.MjData(job.model), np.empty((480, 640, 3), np.uint8)
-        with worker.Offscreen(job.model, 640, 480, job.camera, aa) as r:
-            for j in range(job.time.size):  # warm-up pass
+        data, out = mujoco.MjData(job.view.model), np.empty((480, 640, 3), np.uint8)
+        with worker.Offscreen(job.view.model, 640, 480, job.view.camera, aa) as r:
+            for j in range(job.frames.time.size):  # warm-up pass
                 _frame_parts(r, job, j, data, out, pipe)
-            rows = [_frame_parts(r, job, j, data, out, pipe) for j in range(job.time.size)]
+            rows = [_frame_parts(r, job, j, data, out, pipe) for j in range(job.frames.time.size)]
         med = 1000 * np.median(rows, axis=0)
         cells = "  ".join(f"{n} {v:.2f}" for n, v in zip(PARTS, med, strict=True))
         print(f"parts {aa} ms/frame: {cells}  total {med.sum():.1f}")
@@ -108,15 +108,16 @@ def features(result) -> None:
     cases = {"as rendered": {}, "no reflection": {flags.mjRND_REFLECTION: 0},
              "no skybox": {flags.mjRND_SKYBOX: 0}, "no haze": {flags.mjRND_HAZE: 0},
              "shadows": {flags.mjRND_SHADOW: 1}}  # fmt: skip
-    data = mujoco.MjData(job.model)
-    with worker.Offscreen(job.model, 640, 480, job.camera, "none") as r:
+    m = job.view.model
+    data = mujoco.MjData(m)
+    with worker.Offscreen(m, 640, 480, job.view.camera, "none") as r:
         defaults = r._scene.flags.copy()
         for name, changes in [("warm-up", {}), *cases.items()]:
             cpu = []
-            for j in range(job.time.size):
-                data.qpos[:] = job.qpos[j]
-                mujoco.mj_forward(job.model, data)
-                mujoco.mjv_updateScene(job.model, data, r._option, None, r._camera, 7, r._scene)
+            for j in range(job.frames.time.size):
+                data.qpos[:] = job.frames.qpos[j]
+                mujoco.mj_forward(m, data)
+                mujoco.mjv_updateScene(m, data, r._option, None, r._camera, 7, r._scene)
                 r._scene.flags[:] = defaults
                 r._scene.flags[flags.mjRND_SHADOW] = 0
                 for flag, value in changes.items():

@@ -1,7 +1,9 @@
 """The render processes of one video, and their frames back in order (`replay.video`'s engine).
 
-`ordered_frames` starts ``workers`` processes of `replay._video_worker`, each with its own
-OpenGL context, hands each the next frame numbers as it finishes the previous ones (at most
+`Pool` starts ``count`` processes of `replay._video_worker` for a `View`, each with its own
+OpenGL context, set up and ready before the video's states exist (`replay.video.Renderers`
+starts them ahead of a replay); `Pool.frames` sends them the video's `Frames`, hands each the
+next frame numbers as it finishes the previous ones (at most
 `DEPTH` asked ahead, so a process that started late or runs on a busier core simply renders
 fewer frames), and yields the frames in their order, holding at most `AHEAD` frames per process
 that arrived before their turn. When the generator ends, fails or is closed early, every process
@@ -55,6 +57,7 @@ from replay import _video_worker as worker
 __all__ = [
     "AHEAD",
     "DEPTH",
+    "Pool",
     "default_workers",
     "gl_driver_loaded",
     "ordered_frames",
@@ -157,7 +160,7 @@ def _close_inherited(keep: set[int]) -> None:
                 os.close(fd)
 
 
-def _fork(job: worker.Job) -> _Worker:
+def _fork(view: worker.View) -> _Worker:
     req_r, req_w, out_r, out_w = _pipes()
     gc.freeze()  # the child never collects (and finalises) the parent's garbage
     try:
@@ -176,7 +179,7 @@ def _fork(job: worker.Job) -> _Worker:
             os.dup2(2, 1)
             # fresh stream objects: a parent thread may have held the old ones' locks
             sys.stdout = sys.stderr = open(2, "w", buffering=1, closefd=False)  # noqa: SIM115
-            worker.serve(job, req_r, out_w)
+            worker.serve(view, req_r, out_w)
         finally:
             os._exit(0)
     gc.unfreeze()
@@ -203,8 +206,8 @@ def _spawn() -> _Worker:
     return _Worker(process.pid, req_w, out_r, process)
 
 
-def _send_job(w: _Worker, blob: bytes) -> None:
-    """Sends a fresh interpreter its pickled job; a process that died already says why later."""
+def _send(w: _Worker, blob: bytes) -> None:
+    """Sends a process a pickled message; a process that died already says why later."""
     with contextlib.suppress(BrokenPipeError):
         worker.write_all(w.requests, struct.pack("<Q", len(blob)) + blob)
 
@@ -233,26 +236,42 @@ def _ended(w: _Worker) -> RuntimeError:
     return RuntimeError(f"the video's render process {w.pid} ended before sending its frames")
 
 
-class _Pool:
-    """The render processes of one job (see the module)."""
+class Pool:
+    """Render processes set up for one `View`, started now, for one video (see the module).
 
-    def __init__(self, job: worker.Job, count: int, start: str) -> None:
-        self._job = job
+    The processes open their OpenGL contexts and draw a first frame while the caller goes on
+    (a replay, say); `frames` then sends them the video's states and yields its frames. A pool
+    renders one video; `close` (or leaving its ``with`` block) stops the processes, whether or
+    not they rendered anything.
+    """
+
+    def __init__(self, view: worker.View, count: int, start: str | None = None) -> None:
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise ValueError(f"count must be an integer >= 1 (render processes), got {count!r}")
+        self.view = view
         self._workers: list[_Worker] = []
+        self._used = False
+        start = start or start_method()
         try:
+            worker.prepare(view.antialias, view.height)
             if start == "fork":
-                worker.prepare(job.antialias, job.height if job.overlay is not None else None)
                 for _ in range(count):
-                    self._workers.append(_fork(job))
+                    self._workers.append(_fork(view))
             else:
                 for _ in range(count):
                     self._workers.append(_spawn())
-                blob = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
+                blob = pickle.dumps(view, protocol=pickle.HIGHEST_PROTOCOL)
                 for w in self._workers:
-                    _send_job(w, blob)
+                    _send(w, blob)
         except BaseException:
             self.close()
             raise
+
+    def __enter__(self) -> Pool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def _ask(self, asked: int, limit: int) -> int:
         """Asks idle processes for the next frames below ``limit``; returns the next unasked."""
@@ -273,15 +292,25 @@ class _Pool:
         j, size = worker.HEADER.unpack(head)
         if j == worker.ERROR:
             raise _error(w, size)
-        frame = np.empty((self._job.height, self._job.width, 3), dtype=np.uint8)
+        frame = np.empty((self.view.height, self.view.width, 3), dtype=np.uint8)
         if size != frame.nbytes or not _read_into(w.frames, memoryview(frame).cast("B")):
             raise _ended(w)
         w.pending.remove(j)
         return j, frame
 
-    def frames(self) -> Iterator[np.ndarray]:
-        """The frames in order (see the module)."""
-        n = self._job.time.size
+    def frames(self, frames: worker.Frames) -> Iterator[np.ndarray]:
+        """Yields the frames of ``frames`` in order, each a new array (see the module).
+
+        Raises:
+            RuntimeError: the pool was used for a video already, or is closed.
+        """
+        if self._used or not self._workers:
+            raise RuntimeError("a render pool renders one video: start another for this one")
+        self._used = True
+        blob = pickle.dumps(frames, protocol=pickle.HIGHEST_PROTOCOL)
+        for w in self._workers:
+            _send(w, blob)
+        n = frames.time.size
         window = AHEAD * len(self._workers)
         done: dict[int, np.ndarray] = {}
         asked = 0
@@ -342,8 +371,8 @@ def ordered_frames(job: worker.Job, workers: int, start: str | None = None) -> I
     Yields:
         Each frame, (height, width, 3) uint8, a new array.
     """
-    pool = _Pool(job, max(1, min(workers, job.time.size)), start or start_method())
+    pool = Pool(job.view, max(1, min(workers, job.frames.time.size)), start)
     try:
-        yield from pool.frames()
+        yield from pool.frames(job.frames)
     finally:
         pool.close()

@@ -1,11 +1,14 @@
 """A video's render process: its own OpenGL context, rendering the frames `replay.video` asks for.
 
 `replay.video` starts one or more of these (`serve` in a forked child, or `main` in a fresh
-interpreter) and sends each the `Job` (the model, the frame states, the overlay text) and then
-frame numbers through a pipe; each frame comes back through another pipe as its number and its
-pixels, (height, width, 3) uint8, top row first, with the overlay drawn. A frame depends only on
-its own state, so which process renders it changes no pixel. An error (no OpenGL, a MuJoCo
-error) is sent back as its type and message, and the process ends.
+interpreter) with a `View` (the model, the frame size, the camera, the antialiasing). Each opens
+its OpenGL context and renders the model once at rest (Mesa compiles its shaders on the first
+frame), so that a process started early, before the replay has made its states, is ready when
+they come. Then it receives the `Frames` (each frame's state and overlay text, pickled, through
+the requests pipe) and frame numbers; each frame comes back through another pipe as its number
+and its pixels, (height, width, 3) uint8, top row first, with the overlay drawn. A frame depends
+only on its own state, so which process renders it, and when it started, changes no pixel. An
+error (no OpenGL, a MuJoCo error) is sent back as its type and message, and the process ends.
 
 This module imports only numpy, mujoco, numba (through `replay.fxaa`) and Pillow, never the rest
 of `replay` or `gaitsim`: a fresh interpreter loads only what rendering needs.
@@ -30,6 +33,7 @@ from replay import fxaa
 
 __all__ = [
     "ANTIALIAS",
+    "Frames",
     "Job",
     "Offscreen",
     "draw_overlay",
@@ -37,8 +41,11 @@ __all__ = [
     "main",
     "prepare",
     "read_exact",
+    "read_blob",
     "read_job",
+    "send_blob",
     "serve",
+    "View",
     "write_all",
 ]
 
@@ -51,8 +58,8 @@ _MAX_GEOM = 10_000
 
 
 @dataclasses.dataclass(frozen=True)
-class Job:
-    """What a render process needs: the model, the view and every frame's state and text.
+class View:
+    """What a render process sets up before it has any frame: the scene and how it is seen.
 
     Attributes:
         model: the scene (`Offscreen` sets its ``offsamples`` and offscreen buffer size).
@@ -61,10 +68,6 @@ class Job:
         camera: the model camera to render through.
         shadows: render shadows.
         antialias: one of `ANTIALIAS` (see `replay.video.render_frames`).
-        time: simulation time of each frame, (nframes,).
-        qpos: joint positions of each frame, (nframes, nq).
-        qvel: joint velocities of each frame, (nframes, nv).
-        overlay: the text lines drawn on each frame, or None for no overlay.
     """
 
     model: mujoco.MjModel
@@ -73,10 +76,31 @@ class Job:
     camera: str
     shadows: bool
     antialias: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Frames:
+    """The frames of one video: each one's state and overlay text.
+
+    Attributes:
+        time: simulation time of each frame, (nframes,).
+        qpos: joint positions of each frame, (nframes, nq).
+        qvel: joint velocities of each frame, (nframes, nv).
+        overlay: the text lines drawn on each frame, or None for no overlay.
+    """
+
     time: np.ndarray
     qpos: np.ndarray
     qvel: np.ndarray
     overlay: list[list[str]] | None
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """A whole video: its `View` and its `Frames` (`replay.video` builds it)."""
+
+    view: View
+    frames: Frames
 
 
 def gl_context_class() -> type:
@@ -239,23 +263,32 @@ def _send_error(fd: int, exc: BaseException) -> None:
         pass  # the parent is gone
 
 
-def serve(job: Job, requests: int, frames: int) -> None:
-    """Renders the frames asked for on fd ``requests`` and writes them to fd ``frames``.
+def serve(view: View, requests: int, frames: int) -> None:
+    """Sets ``view`` up, then renders the frames asked for on fd ``requests`` into fd ``frames``.
 
-    Runs until the parent closes the requests pipe; an error is written back (see the module
-    docstring) and ends it. Returns normally too when the parent closed the frames pipe.
+    The renderer is ready (its first frame drawn, at the model's rest state) before the
+    `Frames` are read from ``requests``. Runs until the parent closes the requests pipe; an error
+    is written back (see the module docstring) and ends it. Returns normally too when the
+    parent closed the frames pipe, or the requests pipe before sending the frames.
     """
     try:
-        data = mujoco.MjData(job.model)
-        out = np.empty((job.height, job.width, 3), dtype=np.uint8)
-        with Offscreen(job.model, job.width, job.height, job.camera, job.antialias) as r:
+        data = mujoco.MjData(view.model)
+        out = np.empty((view.height, view.width, 3), dtype=np.uint8)
+        with Offscreen(view.model, view.width, view.height, view.camera, view.antialias) as r:
+            mujoco.mj_forward(view.model, data)
+            r.render(data, view.shadows, out)  # Mesa compiles its shaders here, before the states
+            job = read_blob(requests)
+            if job is None:
+                return  # closed before any frame was wanted
+            if not isinstance(job, Frames):
+                raise TypeError(f"expected the video's Frames, got {type(job).__name__}")
             while (asked := read_exact(requests, REQUEST.size)) is not None:
                 (j,) = REQUEST.unpack(asked)
                 data.time = float(job.time[j])
                 data.qpos[:] = job.qpos[j]
                 data.qvel[:] = job.qvel[j]
-                mujoco.mj_forward(job.model, data)
-                r.render(data, job.shadows, out)
+                mujoco.mj_forward(view.model, data)
+                r.render(data, view.shadows, out)
                 if job.overlay is not None:
                     draw_overlay(out, job.overlay[j])
                 write_all(frames, HEADER.pack(j, out.nbytes))
@@ -266,15 +299,31 @@ def serve(job: Job, requests: int, frames: int) -> None:
         _send_error(frames, exc)
 
 
-def read_job(fd: int) -> Job:
-    """The `Job` a fresh interpreter's worker receives first: its length (8 bytes), pickled."""
+def send_blob(fd: int, obj: Any) -> None:
+    """Writes ``obj`` pickled to ``fd``, after its length (8 bytes): see `read_blob`."""
+    blob = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    write_all(fd, struct.pack("<Q", len(blob)) + blob)
+
+
+def read_blob(fd: int) -> Any:
+    """The object `send_blob` wrote to the other end of ``fd``, or None at the end of the stream."""
     head = read_exact(fd, 8)
     if head is None:
-        raise EOFError("no job received")
+        return None
     body = read_exact(fd, struct.unpack("<Q", head)[0])
     if body is None:
-        raise EOFError("the job was cut short")
+        raise EOFError("a pickled message was cut short")
     return pickle.loads(body)
+
+
+def read_job(fd: int) -> View:
+    """The `View` a fresh interpreter's worker receives first (`send_blob`)."""
+    view = read_blob(fd)
+    if view is None:
+        raise EOFError("no view received")
+    if not isinstance(view, View):
+        raise TypeError(f"expected the video's View, got {type(view).__name__}")
+    return view
 
 
 def main(argv: list[str]) -> None:
@@ -282,8 +331,8 @@ def main(argv: list[str]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the parent, which stops this
     requests, frames = int(argv[0]), int(argv[1])
     try:
-        job = read_job(requests)
+        view = read_job(requests)
     except BaseException as exc:  # noqa: BLE001
         _send_error(frames, exc)
         return
-    serve(job, requests, frames)
+    serve(view, requests, frames)

@@ -13,6 +13,14 @@ the edges of its geometry are antialiased afterwards (FXAA, `replay.fxaa`): on a
 video is about twice as fast as with MuJoCo's 4x multisampling, and close to it (see
 `render_frames`).
 
+A render process spends 0.4-0.7 s (2 cores, Mesa llvmpipe) opening its OpenGL context and
+drawing its first frame, a fifth of the demo's video. `start_renderers` starts them before the
+states exist: `gaitsim validate` starts them before its replay, which runs on one core, and its
+video then renders at ~63 frames/s against ~55 with processes started for it (demo, 640x480,
+2 cores; `gaitsim bench --only validate`: ``render_fps``, ``render_fps_cold``). On 2 cores a
+frame costs ~26 ms of CPU in Mesa (a third of it the floor's reflection, which renders the scene
+twice) and ~5 ms in x264: the two render processes and the encoder fill both cores.
+
 Headless rendering needs an OpenGL context without a display. MuJoCo picks its GL backend from
 ``MUJOCO_GL`` when ``mujoco`` is first imported, and ``import gaitsim`` already imports it, so the
 variable must be set before that (``MUJOCO_GL=egl gaitsim ...``, or
@@ -38,10 +46,17 @@ import numpy as np
 from gaitsim import models
 from gaitsim.atomic import atomic_path
 from replay import _render_pool
-from replay._video_worker import ANTIALIAS, Job
+from replay._video_worker import ANTIALIAS, Frames, Job, View
 from replay.sim import ReplayResult
 
-__all__ = ["CAMERA", "frame_samples", "render_frames", "render_video"]
+__all__ = [
+    "CAMERA",
+    "Renderers",
+    "frame_samples",
+    "render_frames",
+    "render_video",
+    "start_renderers",
+]
 
 CAMERA = "track"  # every scene has a trackcom camera of this name
 _CONTACT = 1.0  # N, normal force above which a foot counts as in contact in the overlay
@@ -139,6 +154,7 @@ def render_frames(
     camera: str | None = None,
     antialias: str = "fxaa",
     workers: int | None = None,
+    renderers: Renderers | None = None,
 ) -> Iterator[np.ndarray]:
     """Returns an iterator over the video frames of a replay, each (height, width, 3) uint8.
 
@@ -171,16 +187,63 @@ def render_frames(
         antialias: ``"fxaa"`` (default), ``"msaa"`` or ``"none"`` (above).
         workers: render processes (default: 2, or 1 on a single core); the frames do not
             depend on it.
+        renderers: render through processes started ahead (`start_renderers`, with the same
+            size, camera, shadows and antialiasing; ``workers`` is then theirs); they are
+            stopped when the frames end.
 
     Returns:
         An iterator yielding one RGB frame per entry of `frame_samples`.
 
     Raises:
         ValueError: bad size, fps, slowmo, camera, antialias or workers, or a result without
-            samples.
+            samples; renderers started for another model or view, or used already.
     """
-    job = _job(result, width, height, fps, slowmo, shadows, overlay, camera, antialias)
-    return _render_pool.ordered_frames(job, _check_workers(workers))
+    if renderers is None:
+        job = _job(result, width, height, fps, slowmo, shadows, overlay, camera, antialias)
+        return _render_pool.ordered_frames(job, _check_workers(workers))
+    if not isinstance(renderers, Renderers):
+        raise TypeError(f"renderers must be a video.Renderers, got {type(renderers).__name__}")
+    if not isinstance(result, ReplayResult):
+        raise TypeError(f"result must be a replay.ReplayResult, got {type(result).__name__}")
+    renderers.check(result, {"width": width, "height": height, "camera": camera,
+                             "shadows": bool(shadows), "antialias": antialias})  # fmt: skip
+    _check_options(result, width, height, fps, slowmo, renderers.view.model)
+    return _pool_frames(renderers.take(), _frames(result, fps, slowmo, overlay))
+
+
+def _pool_frames(pool: _render_pool.Pool, frames: Frames) -> Iterator[np.ndarray]:
+    try:
+        yield from pool.frames(frames)
+    finally:
+        pool.close()
+
+
+def _view(
+    model_name: str,
+    variant: dict,
+    width: int,
+    height: int,
+    shadows: bool,
+    camera: str | None,
+    antialias: str,
+) -> tuple[View, models.Biped]:
+    """The `View` of a model, with the options that do not depend on a replay checked."""
+    if antialias not in ANTIALIAS:
+        raise ValueError(f"antialias must be one of {list(ANTIALIAS)}, got {antialias!r}")
+    biped = models.load_model(model_name, **variant)
+    m = biped.model
+    camera = biped.camera if camera is None else camera
+    for name, value in (("width", width), ("height", height)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 2:
+            raise ValueError(f"{name} must be an integer >= 2 pixels, got {value!r}")
+    if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+        cameras = [m.camera(c).name for c in range(m.ncam)]
+        raise ValueError(f"unknown camera {camera!r} in {model_name!r}; available: {cameras}")
+    view = View(
+        model=m, width=int(width), height=int(height), camera=camera, shadows=bool(shadows),
+        antialias=antialias,
+    )  # fmt: skip
+    return view, biped
 
 
 def _job(
@@ -197,23 +260,14 @@ def _job(
     """The render processes' `Job` of a replay, with its options checked."""
     if not isinstance(result, ReplayResult):
         raise TypeError(f"result must be a replay.ReplayResult, got {type(result).__name__}")
-    if antialias not in ANTIALIAS:
-        raise ValueError(f"antialias must be one of {list(ANTIALIAS)}, got {antialias!r}")
-    biped = models.load_model(result.model, **result.variant)
-    m = biped.model
-    camera = biped.camera if camera is None else camera
-    _check_options(result, width, height, fps, slowmo, m)
-    if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
-        cameras = [m.camera(c).name for c in range(m.ncam)]
-        raise ValueError(f"unknown camera {camera!r} in {result.model!r}; available: {cameras}")
+    view, _ = _view(result.model, result.variant, width, height, shadows, camera, antialias)
+    _check_options(result, width, height, fps, slowmo, view.model)
+    return Job(view=view, frames=_frames(result, fps, slowmo, overlay))
+
+
+def _frames(result: ReplayResult, fps: float, slowmo: float, overlay: bool) -> Frames:
     samples = frame_samples(result, fps=fps, slowmo=slowmo)
-    return Job(
-        model=m,
-        width=width,
-        height=height,
-        camera=camera,
-        shadows=bool(shadows),
-        antialias=antialias,
+    return Frames(
         time=result.t[samples],
         qpos=result.qpos[samples],
         qvel=result.qvel[samples],
@@ -221,17 +275,121 @@ def _job(
     )
 
 
-def _encoder_args(width: int, height: int) -> dict:
+class Renderers:
+    """Render processes started ahead of a video, for one model and view (`start_renderers`).
+
+    Each process opens its OpenGL context and draws a first frame (Mesa compiles its shaders
+    then: 0.4-0.7 s of the demo's video on 2 cores) while the caller runs the replay that the
+    video will show; `render_video` (or `render_frames`) with ``renderers=`` then renders
+    through them. They render one video and are stopped after it; `close` (or leaving the
+    ``with`` block) stops them when no video is made. The frames are the same pixels as those
+    of processes started for the video.
+
+    Attributes:
+        model: the model's name.
+        variant: its variant keywords.
+        view: the processes' `replay._video_worker.View`.
+        workers: the number of processes.
+    """
+
+    def __init__(self, model: str, variant: dict, view: View, workers: int) -> None:
+        self.model, self.variant, self.view, self.workers = model, dict(variant), view, workers
+        self._pool: _render_pool.Pool | None = _render_pool.Pool(view, workers)
+
+    def check(self, result: ReplayResult, options: dict) -> None:
+        """Raises ValueError unless these renderers can render ``result`` under ``options``."""
+        if self._pool is None:
+            raise ValueError("these renderers rendered a video already, or were closed")
+        if (result.model, dict(result.variant)) != (self.model, self.variant):
+            raise ValueError(
+                f"renderers were started for {self.model!r} {self.variant}, got a replay of "
+                f"{result.model!r} {dict(result.variant)}"
+            )
+        v = self.view
+        mine = {"width": v.width, "height": v.height, "camera": v.camera,
+                "shadows": v.shadows, "antialias": v.antialias}  # fmt: skip
+        for key, value in options.items():
+            if value is not None and value != mine[key]:
+                raise ValueError(
+                    f"{key}: the renderers were started with {mine[key]!r}, got {value!r}"
+                )
+
+    def take(self) -> _render_pool.Pool:
+        """The processes, for one video (after `check`): these renderers hold them no more."""
+        if self._pool is None:
+            raise ValueError("these renderers rendered a video already, or were closed")
+        pool, self._pool = self._pool, None
+        return pool
+
+    def close(self) -> None:
+        """Stops the processes unless a video took them."""
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
+
+    def __enter__(self) -> Renderers:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def start_renderers(
+    model: str,
+    variant: dict | None = None,
+    *,
+    width: int = 640,
+    height: int = 480,
+    shadows: bool = False,
+    camera: str | None = None,
+    antialias: str = "fxaa",
+    workers: int | None = None,
+) -> Renderers:
+    """Starts the render processes of a coming video of ``model`` now (see `Renderers`).
+
+    Args:
+        model: the model's name (`gaitsim.models.load_model`).
+        variant: its variant keywords (a replay's ``variant``).
+        width: frame width (as in `render_video`, which must ask the same).
+        height: frame height (likewise).
+        shadows: render shadows (likewise).
+        camera: the model camera (likewise; None: the model's tracking camera).
+        antialias: ``"fxaa"``, ``"msaa"`` or ``"none"`` (likewise).
+        workers: render processes (default: 2, or 1 on a single core).
+
+    Returns:
+        The started `Renderers`; close them (``with``) when no video is rendered.
+
+    Raises:
+        ValueError: bad size, camera, antialias or workers.
+    """
+    view, biped = _view(model, dict(variant or {}), width, height, shadows, camera, antialias)
+    m = view.model
+    for name, value in (("width", width), ("height", height)):
+        if value % 2:
+            raise ValueError(f"{name} must be even (H.264 with yuv420p), got {value}")
+    if width > m.vis.global_.offwidth or height > m.vis.global_.offheight:
+        raise ValueError(
+            f"{width}x{height} exceeds the offscreen buffer of {model!r} "
+            f"({m.vis.global_.offwidth}x{m.vis.global_.offheight})"
+        )
+    return Renderers(biped.name, dict(biped.variant), view, _check_workers(workers))
+
+
+def _encoder_args(width: int, height: int, workers: int) -> dict:
     """The H.264 settings: x264's ``superfast`` preset at a quantiser 2 finer than mediapy's.
 
     mediapy's default (preset ``medium``, qp 20 up to 640x480, else 28) spends 16 ms of CPU per
     640x480 frame, as much as half a frame's rendering; ``superfast`` at qp 18 spends 5 ms and
     keeps the video as close to its frames (PSNR 41.7 dB against 41.6 dB on the demo), in a file
-    about 1.5 times larger (0.9 MB for the demo's 5 s).
+    about 1.5 times larger (0.9 MB for the demo's 5 s). x264 gets the cores the ``workers``
+    render processes leave (at least one): its frame threads on cores that render cost CPU
+    (0.4 ms a frame on 2 cores) and write the same bits.
     """
+    threads = max(1, (os.cpu_count() or 1) - workers)
     return {
         "qp": 18 if width * height <= 640 * 480 else 26,
-        "ffmpeg_args": ["-preset", "superfast"],
+        "ffmpeg_args": ["-preset", "superfast", "-threads", str(threads)],
     }
 
 
@@ -248,6 +406,7 @@ def render_video(
     camera: str | None = None,
     antialias: str = "fxaa",
     workers: int | None = None,
+    renderers: Renderers | None = None,
 ) -> Path:
     """Renders a replay offscreen to an H.264 video (``.mp4``).
 
@@ -266,6 +425,8 @@ def render_video(
         antialias: ``"fxaa"`` (default), ``"msaa"`` (MuJoCo's multisampling, about twice as
             slow on a CPU) or ``"none"`` (see `render_frames`).
         workers: render processes (default: 2, or 1 on a single core).
+        renderers: render through processes started ahead of the replay (`start_renderers`:
+            `gaitsim validate` starts them before its replay, so that their setup overlaps it).
 
     Returns:
         The path written.
@@ -287,10 +448,12 @@ def render_video(
         camera=camera,
         antialias=antialias,
         workers=workers,
+        renderers=renderers,
     )
     with contextlib.closing(frames), atomic_path(path) as tmp:  # closing stops the renderers
+        busy = renderers.workers if renderers is not None else _check_workers(workers)
         with mediapy.VideoWriter(
-            tmp, shape=(height, width), fps=fps, **_encoder_args(width, height)
+            tmp, shape=(height, width), fps=fps, **_encoder_args(width, height, busy)
         ) as writer:
             for frame in frames:
                 writer.add_image(frame)

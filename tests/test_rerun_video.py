@@ -25,7 +25,7 @@ from gaitsim import dynamics, models
 from gaitsim.app import cli, pipelines
 from gaitsim.atomic import atomic_path
 from gaitsim.errors import GaitsimError, TrajectoryError
-from replay import fxaa, rerun_log, video
+from replay import _render_pool, fxaa, rerun_log, video
 
 F32 = 2e-5  # m or quaternion units: poses are stored as float32
 
@@ -449,13 +449,16 @@ for workers in (2, 3):
     np.testing.assert_array_equal(one, list(video.render_frames(result, workers=workers, **kw)))
 job = video._job(result, 320, 240, 4.0, 1.0, False, True, None, "fxaa")
 np.testing.assert_array_equal(one, list(_render_pool.ordered_frames(job, 2, "spawn")))
+with video.start_renderers(result.model, result.variant, width=320, height=240) as warm:
+    np.testing.assert_array_equal(one, list(video.render_frames(result, renderers=warm, **kw)))
 assert not np.array_equal(one[0], one[1])
 print(len(one))
 """
 
 
 def test_frames_do_not_depend_on_the_render_processes(replay_10, tmp_path):
-    """One, two or three processes, forked or fresh interpreters: the same frames, in order.
+    """One, two or three processes, forked or fresh interpreters, started for the video or
+    ahead of it: the same frames, in order.
 
     In a fresh interpreter, where forking is safe (an earlier test of this session may have
     opened EGL here, after which this process renders through fresh interpreters only)."""
@@ -547,6 +550,34 @@ def test_closing_the_frames_early_stops_the_render_processes(replay_10):
     del frames
     gc.collect()
     assert len(started) == 2 and not _children() & started
+
+
+def test_renderers_started_ahead_render_one_video_of_their_view(replay_10, tmp_path):
+    """Render processes started before the replay: ready (their first frame drawn) before the
+    states come, the video they render is the video of processes started for it, they refuse
+    another view or a second video, and closing them unused leaves no process."""
+    before = _children()
+    kw = {"width": 64, "height": 48, "fps": 4}
+    cold = np.stack(list(video.render_frames(replay_10, **kw)))
+    warm = video.start_renderers(replay_10.model, replay_10.variant, width=64, height=48)
+    started = _children() - before
+    assert len(started) == warm.workers == 2
+    with pytest.raises(ValueError, match=r"^width: the renderers were started with 64, got 32$"):
+        video.render_frames(replay_10, renderers=warm, width=32, height=48)
+    with pytest.raises(ValueError, match=r"^antialias: .* with 'fxaa', got 'msaa'$"):
+        video.render_frames(replay_10, renderers=warm, antialias="msaa", width=64, height=48)
+    np.testing.assert_array_equal(cold, list(video.render_frames(replay_10, renderers=warm, **kw)))
+    assert not _children() & started  # stopped after their video
+    with pytest.raises(ValueError, match="rendered a video already"):
+        video.render_frames(replay_10, renderers=warm, **kw)
+    other = video.start_renderers("kaddar9", width=64, height=48)
+    with pytest.raises(ValueError, match=r"started for 'kaddar9'.*got a replay of 'aoustin7'"):
+        video.render_video(replay_10, tmp_path / "x.mp4", renderers=other, **kw)
+    assert list(tmp_path.iterdir()) == []
+    other.close()
+    assert _children() <= before
+    with pytest.raises(ValueError, match="width must be even"):
+        video.start_renderers("aoustin7", width=63, height=48)
 
 
 def test_a_render_process_that_dies_is_an_error(replay_10):
@@ -654,6 +685,27 @@ def test_validate_writes_the_recording_and_the_video(ballistic_gait, tmp_path):
     assert RrdReader(rrd).blueprints() and "slowmo 0.5" in out.getvalue()
     sim_time = json.loads((tmp_path / "b" / "report.json").read_text())["sim_time"]
     assert len(mediapy.read_video(mp4)) == math.floor(sim_time * 30 * 0.5) + 1
+
+
+def test_validate_starts_the_render_processes_before_its_replay(
+    ballistic_gait, tmp_path, monkeypatch
+):
+    """The video's render processes set up while the replay runs; none outlives the run, and
+    without a video none is started."""
+    before, seen = _children(), []
+    real = replay.replay
+
+    def replay_seeing_the_renderers(*args, **kwargs):
+        seen.append(len(_children() - before))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(replay, "replay", replay_seeing_the_renderers)
+    options = replay.ReplayOptions(steps=1)
+    run = pipelines.validate(ballistic_gait.trajectory, tmp_path / "a", options=options, rrd=None)
+    assert run.video is not None and run.frames == len(mediapy.read_video(run.video))
+    pipelines.validate(ballistic_gait.trajectory, tmp_path / "b", options=options, video=None)
+    assert seen == [_render_pool.default_workers(), 0]
+    assert _children() <= before
 
 
 def test_validate_opt_outs_and_bad_slowmo(ballistic_gait, tmp_path, capsys):

@@ -15,7 +15,10 @@
   ~2-3 times cheaper than the replay's.)
 * ``validate``: `gaitsim.app.pipelines.validate` of the demo gait for 10 steps with its
   ``.rrd`` and video (``validate_seconds``), and the frames per second of its video
-  (``render_fps``: frames over the rendering and encoding time).
+  (``render_fps``: frames over the rendering and encoding time; validate starts the render
+  processes before its replay, so their setup, 0.4-0.7 s on 2 cores, overlaps the replay and
+  is counted in ``validate_seconds`` only); ``render_fps_cold``: the same video rendered by
+  `replay.video.render_video` alone, its processes' setup included.
 
 Timings are medians over repeats; nothing here asserts a time.
 """
@@ -145,6 +148,7 @@ def validate_figures(trajectory) -> dict[str, Any]:
     """`gaitsim validate` of the demo gait, 10 steps, with its recording and video."""
     import replay
     from gaitsim.app import pipelines
+    from replay import video
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -153,12 +157,16 @@ def validate_figures(trajectory) -> dict[str, Any]:
             video="run.mp4",
         )  # fmt: skip
         total = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        video.render_video(done.result, Path(tmp) / "cold.mp4")
+        cold_s = time.perf_counter() - t0
     video_s = done.seconds.get("video", 0.0)
     return {
         "validate_seconds": total,
         "validate_parts_s": dict(done.seconds),
         "validate_passed": bool(done.result.passed),
         "render_fps": done.frames / video_s if video_s else 0.0,
+        "render_fps_cold": done.frames / cold_s,
         "render_frames": int(done.frames),
         "goal_validate_seconds": 5.0,
         "goal_render_fps": 60.0,

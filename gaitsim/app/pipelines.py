@@ -7,6 +7,7 @@ This is the layer that knows the generators and the replay together.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import time
@@ -139,7 +140,6 @@ def validate(
     """
     import replay
     from gaitsim import limits
-    from gaitsim.app import output_set, progress
 
     limits.check("slowmo", slowmo, field="slowmo")
     options = options or replay.ReplayOptions()
@@ -152,6 +152,40 @@ def validate(
     out_dir = Path(out_dir)
     rrd_path = None if rrd is None else out_dir / rrd
     mp4_path = None if video is None else out_dir / video
+    with contextlib.ExitStack() as stack:
+        # the video's render processes set up their OpenGL while the replay runs (a core each)
+        warm = None if mp4_path is None else stack.enter_context(_renderers(trajectory))
+        return _validate(
+            trajectory, options, result_paths=(out_dir, rrd_path, mp4_path), slowmo=slowmo,
+            log=log, extra=extra, push_margin=push_margin, renderers=warm,
+        )  # fmt: skip
+
+
+def _renderers(trajectory: GaitTrajectory) -> Any:
+    """The video's render processes, started now; none (a null context) where they cannot be."""
+    from replay import video
+
+    try:
+        return video.start_renderers(trajectory.model, trajectory.variant)
+    except (ImportError, OSError, RuntimeError, ValueError):  # reported by the video itself
+        return contextlib.nullcontext()
+
+
+def _validate(
+    trajectory: GaitTrajectory,
+    options: Any,
+    *,
+    result_paths: tuple[Path, Path | None, Path | None],
+    slowmo: float,
+    log: IO[str] | None,
+    extra: dict[str, Any] | None,
+    push_margin: bool,
+    renderers: Any,
+) -> ValidationRun:
+    import replay
+    from gaitsim.app import output_set, progress
+
+    out_dir, rrd_path, mp4_path = result_paths
     t0 = time.perf_counter()
     with progress.working(f"replaying {options.steps} steps in MuJoCo"):
         result = replay.replay(trajectory, options=options)
@@ -183,11 +217,16 @@ def validate(
             _say(log, f"no video: the replay recorded no sample ({result.failure})")
             mp4_path = None
         elif mp4_path is not None:
-            frames, seconds["video"] = _render(result, outset.path(mp4_path), slowmo, rrd_path)
+            warm = renderers if hasattr(renderers, "take") else None
+            frames, seconds["video"] = _render(
+                result, outset.path(mp4_path), slowmo, rrd_path, warm
+            )
     return ValidationRun(result, report, report_path, rrd_path, mp4_path, frames, seconds, margin)
 
 
-def _render(result: Any, path: Path, slowmo: float, rrd: Path | None) -> tuple[int, float]:
+def _render(
+    result: Any, path: Path, slowmo: float, rrd: Path | None, renderers: Any = None
+) -> tuple[int, float]:
     from mujoco import FatalError
 
     from gaitsim.app import progress
@@ -196,7 +235,7 @@ def _render(result: Any, path: Path, slowmo: float, rrd: Path | None) -> tuple[i
     t0 = time.perf_counter()
     try:
         with progress.working("rendering the video"):
-            video.render_video(result, path, slowmo=slowmo)
+            video.render_video(result, path, slowmo=slowmo, renderers=renderers)
     except (FatalError, ImportError, OSError, RuntimeError) as exc:  # no OpenGL, no ffmpeg
         where = f"; {rrd} is written" if rrd is not None else ""
         raise GaitsimError(
