@@ -384,7 +384,7 @@ def _encoder_args(width: int, height: int, workers: int) -> dict:
     keeps the video as close to its frames (PSNR 41.7 dB against 41.6 dB on the demo), in a file
     about 1.5 times larger (0.9 MB for the demo's 5 s). x264 gets the cores the ``workers``
     render processes leave (at least one): its frame threads on cores that render cost CPU
-    (0.4 ms a frame on 2 cores) and write the same bits.
+    (0.4 ms a frame on 2 cores) and decode to the same frames.
     """
     threads = max(1, (os.cpu_count() or 1) - workers)
     return {
