@@ -22,6 +22,8 @@ __all__ = [
     "crb",
     "factor_m",
     "get_state",
+    "inverse_fd",
+    "inverse_skip",
     "jac_dot",
     "jac_site",
     "kinematics",
@@ -54,3 +56,8 @@ jac_site = types.ExternalFunction("mj_jacSite", types.void(_P, _P, _P, _P, _I))
 jac_dot = types.ExternalFunction("mj_jacDot", types.void(_P, _P, _P, _P, _P, _I))
 solve_m = types.ExternalFunction("mj_solveM", types.void(_P, _P, _P, _P, _I))
 get_state = types.ExternalFunction("mj_getState", types.void(_P, _P, _P, _I))
+inverse_skip = types.ExternalFunction("mj_inverseSkip", types.void(_P, _P, _I, _I))
+#: mjd_inverseFD(m, d, eps, flg_actuation, DfDq, DfDv, DfDa, DsDq, DsDv, DsDa, DmDq); 0 = NULL
+inverse_fd = types.ExternalFunction(
+    "mjd_inverseFD", types.void(_P, _P, types.float64, types.uint8, _P, _P, _P, _P, _P, _P, _P)
+)

@@ -136,10 +136,15 @@ class ControlSet:
         return self.rigid
 
     def data_at(self, qpos: np.ndarray, qvel: np.ndarray) -> mujoco.MjData:
-        """The reused MjData of the controller's model at a state, its stages computed."""
-        d = self.scratch
+        """The reused MjData of the controller's model at a state, position and velocity staged.
+
+        Those stages are what the controllers read; the acceleration stage (MuJoCo's
+        constraint solve) would cost a third of a step for nothing.
+        """
+        m, d = self.biped.model, self.scratch
         d.qpos[:], d.qvel[:] = qpos, qvel
-        mujoco.mj_forward(self.biped.model, d)
+        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fwdVelocity(m, d)
         return d
 
 

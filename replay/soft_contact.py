@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from gaitsim.models import Biped
+from replay import soft_kernels
 from replay.controller import Gains, ctrl_bounds, default_gains, pd_feedback
 
 __all__ = ["SoftContactComputedTorque"]
@@ -63,40 +64,34 @@ class SoftContactComputedTorque:
         ``data``'s acceleration-stage fields are overwritten (the next `mujoco.mj_step2`
         recomputes them).
         """
-        g, act, un = self.gains, self.act, self.unact
-        qacc = np.zeros(self.biped.nv)  # Newton starts from rest: no state between calls
-        qacc[act] = pd_feedback(
+        g, act = self.gains, self.act
+        qacc_act = pd_feedback(
             g, qacc_ref[act], qpos_ref[act], data.qpos[act], qvel_ref[act], data.qvel[act]
         )
+        return self.realise(data, qacc_act, actuated=True)
+
+    def realise(
+        self, data: mujoco.MjData, qacc: np.ndarray, *, actuated: bool = False
+    ) -> np.ndarray:
+        """The torques (nu,) that realise the actuated accelerations of ``qacc`` at ``data``.
+
+        ``qacc`` is (nv,), or the actuated accelerations alone with ``actuated``; the
+        unactuated ones are solved for (see the module).
+        """
+        act, un = self.act, self.unact
+        plan = np.zeros(self.biped.nv)  # Newton starts from rest: no state between calls
+        plan[act] = qacc if actuated else qacc[act]
         # Newton's method with backtracking on |residual|: the residual is the gradient of a
         # strictly convex function of the unknowns (M is positive definite and the soft
         # contacts' inverse is the gradient of a convex penalty), piecewise smooth where contacts
         # switch or friction saturates, so the Jacobian is refreshed at every iteration
-        frc = self._qfrc(data, qacc)
-        res = frc[un]
-        size = float(np.max(np.abs(res)))
-        for _ in range(_MAX_NEWTON):
-            if size < _TOL:
-                break
-            jac = np.empty((un.size, un.size))
-            for j, dof in enumerate(un):
-                probe = qacc.copy()
-                probe[dof] += _FD_STEP
-                jac[:, j] = (self._qfrc(data, probe)[un] - res) / _FD_STEP
-            step = np.linalg.lstsq(jac, res, rcond=None)[0]
-            alpha = 1.0
-            while True:
-                trial = qacc.copy()
-                trial[un] -= alpha * step
-                frc_t = self._qfrc(data, trial)
-                size_t = float(np.max(np.abs(frc_t[un])))
-                if size_t < size or alpha < 1e-4:
-                    break
-                alpha *= 0.5
-            if size_t >= size:
-                break  # no progress along Newton's direction
-            qacc, frc, res, size = trial, frc_t, frc_t[un], size_t
-        self.worst_residual = max(self.worst_residual, float(np.max(np.abs(frc[un]))))
+        # (`replay.soft_kernels.newton_unactuated`, compiled)
+        frc = np.empty(self.biped.nv)
+        residual = soft_kernels.newton_unactuated(
+            np.array([self.biped.model._address, data._address], np.intp), data.qacc,
+            data.qfrc_inverse, plan, un, _TOL, _MAX_NEWTON, _FD_STEP, frc,
+        )  # fmt: skip
+        self.worst_residual = max(self.worst_residual, float(residual))
         raw = self._bplus @ frc
         ctrl = np.clip(raw, self.lo, self.hi)
         self.calls += 1

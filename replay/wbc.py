@@ -34,6 +34,7 @@ import numpy as np
 
 from gaitsim import dynamics
 from gaitsim.models import Biped
+from replay import soft_kernels
 from replay.controller import Gains, ctrl_bounds
 
 __all__ = ["WbcWeights", "WholeBodyQP", "default_task_gains", "default_weights"]
@@ -41,6 +42,7 @@ __all__ = ["WbcWeights", "WholeBodyQP", "default_task_gains", "default_weights"]
 _EQUALITY = 5  # DAQP sense flags: ACTIVE | IMMUTABLE
 _FREE = 1e30  # DAQP's infinite bound
 _RANK_TOL = 1e-9  # relative singular value below which a contact row is dependent
+_G_STEP = 1e-3  # m/s^2 or rad/s^2: G's difference step (the soft contacts are smooth on it)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,6 +146,12 @@ class _WholeBody:
         self.inv_gear = 1.0 / gear
         self.lo, self.hi = ctrl_bounds(biped)
         self.anchors = ContactAnchors(biped, self.weights)
+        w = self.weights
+        self.tracking_weight = np.zeros(biped.nv)  # of each coordinate's desired acceleration
+        self.tracking_weight[self.act] = w.joints
+        self.tracking_weight[self.base] = w.base
+        if self.pitch is not None:
+            self.tracking_weight[self.pitch] = w.trunk
         self.infeasible_steps = 0
         self.calls = 0
 
@@ -155,14 +163,9 @@ class _WholeBody:
         self, data: mujoco.MjData, qpos_ref: np.ndarray, qvel_ref: np.ndarray, qacc_ref: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """The desired accelerations (PD law on every coordinate) and their weights, (nv,) each."""
-        g, w = self.gains, self.weights
+        g = self.gains
         desired = qacc_ref + g.kd * (qvel_ref - data.qvel) + g.kp * (qpos_ref - data.qpos)
-        weight = np.zeros(self.biped.nv)
-        weight[self.act] = w.joints
-        weight[self.base] = w.base
-        if self.pitch is not None:
-            weight[self.pitch] = w.trunk
-        return desired, weight
+        return desired, self.tracking_weight.copy()
 
 
 class WholeBodyQP(_WholeBody):
@@ -310,6 +313,15 @@ class SoftWholeBody(_WholeBody):
 
         super().__init__(biped, gains, weights)
         self._exact = SoftContactComputedTorque(biped, self.gains)
+        # what does not change between calls: the weights, the bounds' rows, the senses
+        self._h0 = np.diag(self.tracking_weight + 1e-9)  # strictly convex where a weight is zero
+        self._limited = np.isfinite(self.lo) | np.isfinite(self.hi)
+        lim = self._limited
+        self._hi_lim = np.where(np.isfinite(self.hi), self.hi, _FREE)[lim]
+        self._lo_lim = np.where(np.isfinite(self.lo), self.lo, -_FREE)[lim]
+        self._sense = np.concatenate(
+            [np.full(self.unact.size, _EQUALITY), np.zeros(int(lim.sum()))]
+        ).astype(c_int)
 
     @property
     def clipped_steps(self) -> int:
@@ -329,41 +341,35 @@ class SoftWholeBody(_WholeBody):
         contacts: tuple[str, ...] = (),
     ) -> np.ndarray:
         """Returns the actuator controls (nu,) at the state in ``data`` (position, velocity)."""
-        w, nv = self.weights, self.biped.nv
-        des, weight = self._tracking(data, qpos_ref, qvel_ref, qacc_ref)
-        r0 = self._qfrc(data, des)
-        G = np.empty((nv, nv))
-        for j in range(nv):
-            probe = des.copy()
-            probe[j] += 1e-3  # rad/s^2: the soft contacts are smooth on this scale
-            G[:, j] = (self._qfrc(data, probe) - r0) / 1e-3
+        w, g, nv = self.weights, self.gains, self.biped.nv
+        des = qacc_ref + g.kd * (qvel_ref - data.qvel) + g.kp * (qpos_ref - data.qpos)
+        # r0 = qfrc_inverse(des) and G = its forward differences, in MuJoCo (mjd_inverseFD)
+        r0, g_t = np.empty(nv), np.empty((nv, nv))
+        soft_kernels.inverse_jacobian(
+            np.array([self.biped.model._address, data._address], np.intp), data.qacc,
+            data.qfrc_inverse, des, _G_STEP, r0, g_t,
+        )  # fmt: skip
+        G = g_t.T
         # the step d from des: min d'Wd + hold |J (des + d) + J̇q̇ - a_hold|^2 (+ regularisation)
         # s.t. r0_U + G_U d = 0 and bounds on u
-        H = np.diag(weight + 1e-9)  # strictly convex where a weight is zero
+        H = self._h0.copy()
         lin = np.zeros(nv)
         if contacts and w.hold > 0:
             jac, jdq, acc = self.anchors.rows(data, tuple(contacts))
             miss = jac @ des + jdq - acc
             H += w.hold * jac.T @ jac
             lin += w.hold * jac.T @ miss
-        rows = [G[self.unact]]
-        upper, lower = [-r0[self.unact]], [-r0[self.unact]]
-        sense = [np.full(self.unact.size, _EQUALITY)]
-        t_mat = G[self.act] * self.inv_gear[:, None]
+        lim = self._limited
         t0 = r0[self.act] * self.inv_gear
-        limited = np.isfinite(self.lo) | np.isfinite(self.hi)
-        if np.any(limited):
-            rows.append(t_mat[limited])
-            upper.append(np.where(np.isfinite(self.hi), self.hi, _FREE)[limited] - t0[limited])
-            lower.append(np.where(np.isfinite(self.lo), self.lo, -_FREE)[limited] - t0[limited])
-            sense.append(np.zeros(int(limited.sum())))
+        rows = np.vstack([G[self.unact], (G[self.act] * self.inv_gear[:, None])[lim]])
+        free = -r0[self.unact]
         d, _, flag, _ = daqp.solve(
             H,
             lin,
-            np.ascontiguousarray(np.vstack(rows)),
-            np.concatenate(upper),
-            np.concatenate(lower),
-            np.concatenate(sense).astype(c_int),
+            rows,
+            np.concatenate([free, self._hi_lim - t0[lim]]),
+            np.concatenate([free, self._lo_lim - t0[lim]]),
+            self._sense,
         )
         if flag != 1:  # no step within the torque bounds: track the joints as computed torque
             self.infeasible_steps += 1
@@ -371,4 +377,4 @@ class SoftWholeBody(_WholeBody):
         plan = des + np.asarray(d)
         self.calls += 1
         # the exact soft-contact solve for the planned actuated accelerations
-        return self._exact(data, np.array(data.qpos), np.array(data.qvel), plan)
+        return self._exact.realise(data, plan)
