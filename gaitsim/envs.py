@@ -77,7 +77,7 @@ __all__ = [
     "torque_bounds",
 ]
 
-_CONTROL_TIMESTEP = 0.01  # s, 10 physics steps of 1 ms
+_CONTROL_TIMESTEP = 0.01  # s: 10 physics steps of aoustin7 and roussel4 (1 ms), 20 of kaddar9
 _DEFAULT_TIME_LIMIT = 10.0  # s
 _STANDING_DURATION = 1.0  # s, one "step" of the standing reference (chained forever)
 DEFAULT_SIGMA = 0.5  # rad, width of the tracking reward
@@ -478,7 +478,7 @@ def load(
         gait: the reference: a `GaitTrajectory` or the path of a saved one, for ``model``; its
             variant selects the model variant. None tracks `standing_reference`.
         time_limit: episode length, s (> 0; ``float("inf")`` for none).
-        control_timestep: time between actions, s; a multiple of the model's 1 ms timestep.
+        control_timestep: time between actions, s; a multiple of the model's timestep.
         sigma: reward width, rad.
         torque_bound: action bound of an actuator without ``ctrlrange``, N*m.
         variant: `gaitsim.models.load_model` options; only without a gait (a gait brings its

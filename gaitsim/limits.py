@@ -159,6 +159,8 @@ LIMITS: dict[str, Limit] = {
     "steps": _STEPS,
     "pulse_width": _pos(0.1, "s", "a torque pulse of at most 0.1 s"),
     "friction": _nonneg(10.0, "", "a friction coefficient of at most 10"),
+    "timestep": _pos(0.01, "s", "a physics step of at most 10 ms"),
+    "contact_timeconst": _pos(1.0, "s", "a contact time constant of at most 1 s"),
     "slowmo": Limit(0.01, 100, "", why="from 100x faster to 100x slower"),
     # robustness
     "copies": Limit(1, MAX_COPIES, "copies", integer=True),

@@ -159,6 +159,8 @@ def replay_batch(
     controller: str = "auto",
     reanchor: bool = True,
     log_inputs: bool = False,
+    timestep: float | None = None,
+    contact_timeconst: float | None = None,
 ) -> BatchResult:
     """Replays one perturbed copy of ``trajectory`` per perturbation, all in one batch.
 
@@ -178,6 +180,8 @@ def replay_batch(
         controller: the controller of every copy (`replay.ReplayOptions.controller`).
         reanchor: `replay.ReplayOptions.reanchor`.
         log_inputs: keep what the copies were given (`BatchResult.inputs`).
+        timestep: `replay.ReplayOptions.timestep`.
+        contact_timeconst: `replay.ReplayOptions.contact_timeconst`.
 
     Returns:
         The `BatchResult`.
@@ -194,6 +198,8 @@ def replay_batch(
         control_every=control_every,
         controller=controller,
         reanchor=reanchor,
+        timestep=timestep,
+        contact_timeconst=contact_timeconst,
     )
     perts = [Perturbation() if p is None else p for p in perturbations]
     n = len(perts)
@@ -215,6 +221,8 @@ def replay_batch(
                 controller=controller,
                 reanchor=reanchor,
                 log_inputs=log_inputs,
+                timestep=timestep,
+                contact_timeconst=contact_timeconst,
             )
             for lo in range(0, n, chunk)
         ]
@@ -237,7 +245,8 @@ def replay_batch(
 
 def _run(trajectory, perts, options, record, nthread, wall0, log_inputs) -> BatchResult:
     """One batch of copies through the engine."""
-    nominal, _ = load_bipeds(trajectory, options.friction, None)
+    contact = {"timestep": options.timestep, "timeconst": options.contact_timeconst}
+    nominal, _ = load_bipeds(trajectory, options.friction, None, **contact)
     options = resolved(options, trajectory, nominal)
     mu = dynamics.floor_friction(nominal)
     # (simulated biped, controller's ControlSet) per distinct model perturbation
@@ -247,7 +256,7 @@ def _run(trajectory, perts, options, record, nthread, wall0, log_inputs) -> Batc
         key = (p.mass_scale, p.inertia_scale, p.torque_limit)
         if key not in variants:
             sim, ctl = (nominal, nominal) if key == (1.0, 1.0, None) else load_bipeds(
-                trajectory, options.friction, p
+                trajectory, options.friction, p, **contact
             )  # fmt: skip
             cs = ControlSet(ctl, options.gains, mu=mu, controller=options.controller)
             variants[key] = (sim, cs)

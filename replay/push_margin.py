@@ -111,6 +111,8 @@ def _survived(trajectory, pushes, options, push_step, push_phase, nthread) -> li
         control_every=options.control_every,
         controller=options.controller,
         reanchor=options.reanchor,
+        timestep=options.timestep,
+        contact_timeconst=options.contact_timeconst,
     )
     return [c.survived for c in run.copies]
 

@@ -76,6 +76,12 @@ class ReplayOptions:
             copy and its torques are held in between (default 1: every step; 1 is the replay
             without decimation, bit for bit). The events (touchdowns, falls, resets) are still
             tested at every physics step.
+        timestep: the simulation's physics step, s; None keeps the model's.
+        contact_timeconst: the time constant of the feet's contacts with the floor (MuJoCo's
+            ``solref[0]`` of the floor and of every contact geom), s; None keeps the model's.
+            A stiffer contact (smaller) sinks less; MuJoCo needs it >= 2 timesteps. A verdict
+            that changes with it is the soft contact's, not the gait's (kaddar9's card: the
+            double-support slips vanish as the contact stiffens).
         reanchor: for the controllers that track the floating base (``"wbc"``,
             ``"wbc-soft"``): each step's reference is moved horizontally to where its stance
             point actually stands at the step's start (the front heel that landed, a point
@@ -97,6 +103,8 @@ class ReplayOptions:
     controller: str = "auto"
     control_every: int = 1
     reanchor: bool = True
+    timestep: float | None = None
+    contact_timeconst: float | None = None
 
     def __post_init__(self) -> None:
         if self.clock not in ("auto", "time", "phase"):
@@ -129,6 +137,15 @@ class ReplayOptions:
             )
         if self.friction is not None and not (np.isfinite(self.friction) and self.friction >= 0):
             raise TrajectoryError(f"friction must be a finite value >= 0, got {self.friction!r}")
+        for name in ("timestep", "contact_timeconst"):
+            value = getattr(self, name)
+            if value is not None and not (
+                isinstance(value, int | float | np.floating)
+                and not isinstance(value, bool)
+                and np.isfinite(value)
+                and value > 0
+            ):
+                raise TrajectoryError(f"{name} must be a finite value > 0 s, got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -248,6 +265,9 @@ class ReplayResult:
                     "clock": self.options.clock,
                     "controller": self.options.controller,
                     "control_every": self.options.control_every,
+                    "reanchor": self.options.reanchor,
+                    "timestep": self.options.timestep,
+                    "contact_timeconst": self.options.contact_timeconst,
                 },
                 "steps_completed": self.steps_completed,
                 "fell": self.fell,
@@ -281,15 +301,42 @@ def _set_friction(biped: models.Biped, mu: float) -> None:
         m.geom_friction[g, 0] = mu
 
 
+def _set_contact(b: models.Biped, timestep: float | None, timeconst: float | None) -> None:
+    """Sets the physics step and the feet-floor contacts' time constant; checks the pair."""
+    m = b.model
+    if timestep is not None:
+        m.opt.timestep = timestep
+    geoms = [m.geom(b.floor_geom).id, *(m.geom(n).id for n in b.all_contact_geoms)]
+    if timeconst is not None:
+        m.geom_solref[geoms, 0] = timeconst
+    dt, tc = float(m.opt.timestep), float(np.min(m.geom_solref[geoms, 0]))
+    if timestep is not None or timeconst is not None:
+        if tc < 2 * dt:  # MuJoCo would silently clamp it to 2 timesteps
+            raise TrajectoryError(
+                f"contact_timeconst must be >= 2 x timestep = {2 * dt:g} s (MuJoCo clamps a"
+                f" stiffer contact to that), got {tc:g} s"
+            )
+
+
 def load_bipeds(
-    trajectory: GaitTrajectory, friction: float | None, pert: Perturbation | None
+    trajectory: GaitTrajectory,
+    friction: float | None,
+    pert: Perturbation | None,
+    *,
+    timestep: float | None = None,
+    timeconst: float | None = None,
 ) -> tuple[models.Biped, models.Biped]:
-    """The (simulated, controller's) bipeds of a replay: one object when ``pert`` is None."""
+    """The (simulated, controller's) bipeds of a replay: one object when ``pert`` is None.
+
+    ``timestep`` and ``timeconst`` (`ReplayOptions.timestep`, ``contact_timeconst``) are set
+    on both: the soft-contact controllers plan with the simulation's contacts.
+    """
 
     def load() -> models.Biped:
         b = models.load_model(trajectory.model, **trajectory.variant)
         if friction is not None:
             _set_friction(b, friction)
+        _set_contact(b, timestep, timeconst)
         return b
 
     sim = load()
@@ -401,22 +448,41 @@ class Simulated:
 def resolved(
     options: ReplayOptions, trajectory: GaitTrajectory, biped: models.Biped | None = None
 ) -> ReplayOptions:
-    """``options`` with ``controller="auto"`` and ``gains=None`` made concrete.
+    """``options`` with ``controller="auto"``, ``gains=None`` and the contact made concrete.
 
     ``"auto"`` becomes the controller it stands for on the trajectory's biped (``biped`` where
-    the caller has it loaded; `replay.control.default_controller`) and None the gains of that
-    controller (`ReplayOptions.gains`).
+    the caller has it loaded; `replay.control.default_controller`), None the gains of that
+    controller (`ReplayOptions.gains`), and a None ``timestep`` or ``contact_timeconst`` the
+    model's (``biped``'s where given: it carries the options' contact already).
     """
     controller, gains = options.controller, options.gains
+    if biped is None and (
+        controller == "auto" or options.timestep is None or options.contact_timeconst is None
+    ):
+        biped = models.load_model(trajectory.model, **trajectory.variant)
     if controller == "auto":
-        if biped is None:
-            biped = models.load_model(trajectory.model, **trajectory.variant)
         controller = default_controller(biped)
     if gains is None:
         gains = default_task_gains() if controller in BASE_TRACKING else default_gains()
-    if controller == options.controller and gains is options.gains:
+    m = biped.model if biped is not None else None
+    timestep = options.timestep
+    if timestep is None:
+        timestep = float(m.opt.timestep)
+    timeconst = options.contact_timeconst
+    if timeconst is None:
+        geoms = [m.geom(biped.floor_geom).id, *(m.geom(n).id for n in biped.all_contact_geoms)]
+        timeconst = float(np.min(m.geom_solref[geoms, 0]))
+    same = (controller, timestep, timeconst) == (
+        options.controller,
+        options.timestep,
+        options.contact_timeconst,
+    )
+    if same and gains is options.gains:
         return options
-    return dataclasses.replace(options, controller=controller, gains=gains)
+    return dataclasses.replace(
+        options, controller=controller, gains=gains, timestep=timestep,
+        contact_timeconst=timeconst,
+    )  # fmt: skip
 
 
 def simulate(trajectory: GaitTrajectory, options: ReplayOptions) -> Simulated:
@@ -433,7 +499,10 @@ def simulate(trajectory: GaitTrajectory, options: ReplayOptions) -> Simulated:
     pert = options.perturbation
     if pert is not None and pert.is_identity():
         pert = None
-    biped, nominal = load_bipeds(trajectory, options.friction, pert)
+    biped, nominal = load_bipeds(
+        trajectory, options.friction, pert, timestep=options.timestep,
+        timeconst=options.contact_timeconst,
+    )  # fmt: skip
     options = resolved(options, trajectory, nominal)
     mu = dynamics.floor_friction(nominal)
     data = mujoco.MjData(biped.model)

@@ -282,7 +282,7 @@ def test_gait_from_a_file(tmp_path):
         ({"model": "atlas"}, r"unknown model 'atlas'; available: \['aoustin7', 'kaddar9'"),
         ({"model": "kaddar9", "task": "run"}, r"unknown task 'run'; available: \['track'\]"),
         ({"model": "kaddar9", "gait": "aoustin7"}, r"gait is for model 'aoustin7', not 'kaddar9'"),
-        ({"model": "kaddar9", "control_timestep": 0.0015}, r"multiple of the model timestep"),
+        ({"model": "kaddar9", "control_timestep": 0.00125}, r"multiple of the model timestep"),
         ({"model": "kaddar9", "gait": "kaddar9", "variant": {"arms": "bound"}}, r"differs"),
     ],
     ids=["model", "task", "gait-model", "timestep", "variant"],

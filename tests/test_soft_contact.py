@@ -133,7 +133,7 @@ def test_the_inverse_dynamics_jacobian_is_mujocos_forward_differences():
         ptrs = np.array([m._address, d._address], np.intp)
         soft_kernels.inverse_jacobian(ptrs, d.qacc, d.qfrc_inverse, qacc, 1e-3, r0, jac_t)
 
-        def qfrc(a):
+        def qfrc(a, d=d):
             d.qacc[:] = a
             mujoco.mj_inverseSkip(m, d, mujoco.mjtStage.mjSTAGE_VEL, 1)
             return np.array(d.qfrc_inverse)

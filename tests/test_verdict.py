@@ -172,17 +172,17 @@ def test_a_kaddar9_start_point_fails_the_reference(kaddar9_start):
     assert pipelines.replay_verdict(kaddar9_start, 0)["replay_cause"] == ""
 
 
-def test_an_optimised_kaddar9_gait_failing_in_simulation_names_its_first_failing_check():
-    """kaddar9, bound arms, 0.6 m/s (seconds to optimise): consistent, yet it fails in MuJoCo."""
-    from gaitsim.app import sweep
-
-    gait, _ = sweep.solve_cyclic("bound", 0.6, maxiter=200, starts=1)
-    traj = gait.trajectory()
+def test_an_optimised_kaddar9_gait_failing_in_simulation_names_its_first_failing_check(
+    committed_optimum,
+):
+    """kaddar9, active arms, 0.6 m/s (committed): consistent, yet it fails in MuJoCo under
+    computed torque (measured: the flat stance foot slides 2.6 mm in step 2)."""
+    traj = committed_optimum("active", 0.6)
     res = replay.replay(traj, steps=4, controller="computed-torque")
     v = res.verdict()
     sim = [c for c in res.checks if c.source == "simulation"]
     first = verdict_mod.first_failing(sim)
-    assert not v.simulation_passed and first is not None  # measured: a missed take-off
+    assert not v.simulation_passed and first is not None
     assert v.simulation_cause.kind in (verdict_mod.classify(first, res.failure), "torque_limit")
     assert (
         v.simulation_cause.first.check == first.name and v.simulation_cause.first.step == first.step

@@ -194,6 +194,8 @@ def _replay_options(args: argparse.Namespace):
         clock=args.clock,
         controller=args.controller,
         reanchor=args.reanchor,
+        timestep=args.timestep,
+        contact_timeconst=args.contact_timeconst,
     )
 
 
@@ -336,6 +338,22 @@ def replay_arguments(p: argparse.ArgumentParser) -> None:
         " (wbc-soft on flat feet, computed-torque on point feet); computed torque at the"
         " simulated state; the reference torques plus PD; or a whole-body controller"
         " (default: %(default)s)",
+    )
+    p.add_argument(
+        "--timestep",
+        type=number("timestep"),
+        default=d("timestep"),
+        metavar="S",
+        help=f"the simulation's physics step, {limit_text('timestep')} (default: the model's)",
+    )
+    p.add_argument(
+        "--contact-timeconst",
+        type=number("contact_timeconst"),
+        default=d("contact_timeconst"),
+        metavar="S",
+        help="time constant of the feet-floor contacts (MuJoCo's solref[0]),"
+        f" {limit_text('contact_timeconst')}, at least 2 timesteps; stiffer = smaller: a"
+        " verdict that changes with it is the soft contact's (default: the model's)",
     )
     p.add_argument(
         "--no-reanchor",

@@ -72,13 +72,12 @@ def cyclic_chains(
 
 #: The committed kaddar9 sweeps in ``results/`` and the parameters of their points (the
 #: README's ``gaitsim sweep cyclic`` commands): notebook 02 reads them in full mode with
-#: exactly these keys, and a test checks that every point is committed. Bound and active arms
-#: every 0.1 m/s, passive arms (the costliest: their cyclic conditions are equalities) every
-#: 0.1 m/s from 0.4 to 1.1 and at 1.6 and 2.2; the k-scan every 0.25 N*m/rad from 0 to 10
+#: exactly these keys, and a test checks that every point is committed. Bound, active and
+#: passive arms every 0.1 m/s from 0.4 to 2.2 m/s; the k-scan every 0.25 N*m/rad from 0 to 10
 #: (the first resonance of eq. (23) is at k = 8.1-8.3 N*m/rad for the non-resonant optimum's
 #: T = 0.37 s).
 COMMITTED_SPEEDS = tuple(round(0.4 + 0.1 * i, 1) for i in range(19))  # 0.4, 0.5, ..., 2.2
-COMMITTED_PASSIVE_SPEEDS = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.6, 2.2)
+COMMITTED_PASSIVE_SPEEDS = COMMITTED_SPEEDS
 COMMITTED_KSCAN = tuple(0.25 * i for i in range(41))  # 0, 0.25, ..., 10 N*m/rad
 
 

@@ -6,7 +6,9 @@
 <mujoco model="kaddar9">
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
 
-  <option timestep="0.001" integrator="implicitfast" cone="elliptic"/>
+  <!-- 0.5 ms and a 10 ms contact time constant: the double support's verdicts converged in the
+       contact's stiffness (README.md, "The contact model: a convergence study") -->
+  <option timestep="0.0005" integrator="implicitfast" cone="elliptic"/>
 
   <default>
     <default class="kaddar9">
@@ -17,7 +19,7 @@
       <default class="collision">
         <!-- heel and toe contact points: spheres of radius 0.5 mm whose bottoms lie on the sole -->
         <geom type="sphere" size="0.0005" contype="1" conaffinity="2" condim="3" group="3"
-              friction="0.7 0.005 0.0001" rgba="0.2 0.2 0.2 1"/>
+              friction="0.7 0.005 0.0001" solref="0.01 1" rgba="0.2 0.2 0.2 1"/>
       </default>
       <default class="free">
         <joint limited="false" damping="0" armature="0"/>

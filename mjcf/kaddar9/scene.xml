@@ -20,7 +20,7 @@
     <light name="sun" pos="0 0 3" dir="0 0 -1" directional="true"/>
     <!-- floor mu = 0.7 (a choice [C], same as the optimiser) -->
     <geom name="floor" size="0 0 0.05" type="plane" material="groundplane" contype="2" conaffinity="1"
-          condim="3" friction="0.7 0.005 0.0001"/>
+          condim="3" friction="0.7 0.005 0.0001" solref="0.01 1"/>
     <camera name="track" mode="trackcom" pos="0 -3.5 1.0" xyaxes="1 0 0 0 0.1 1"/>
     <camera name="side" mode="fixed" pos="1.0 -5 1.0" xyaxes="1 0 0 0 0.1 1"/>
   </worldbody>
