@@ -67,16 +67,8 @@ def _use_ffmpeg_from_imageio() -> None:
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
 
 
-def _check_options(
-    result: ReplayResult,
-    width: int,
-    height: int,
-    fps: float,
-    slowmo: float,
-    model: mujoco.MjModel,
-) -> None:
-    if result.t.size == 0:
-        raise ValueError("result has no samples: the replay ended before its first step")
+def _check_size(model_name: str, model: mujoco.MjModel, width: int, height: int) -> None:
+    """Checks a frame size: even integers >= 2 within the scene's offscreen buffer."""
     for name, value in (("width", width), ("height", height)):
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 2:
             raise ValueError(f"{name} must be an integer >= 2 pixels, got {value!r}")
@@ -84,10 +76,15 @@ def _check_options(
             raise ValueError(f"{name} must be even (H.264 with yuv420p), got {value}")
     if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
         raise ValueError(
-            f"{width}x{height} exceeds the offscreen buffer of {result.model!r} "
+            f"{width}x{height} exceeds the offscreen buffer of {model_name!r} "
             f"({model.vis.global_.offwidth}x{model.vis.global_.offheight}); raise "
             "<visual><global offwidth=... offheight=.../> in its scene.xml or render smaller"
         )
+
+
+def _check_options(result: ReplayResult, fps: float, slowmo: float) -> None:
+    if result.t.size == 0:
+        raise ValueError("result has no samples: the replay ended before its first step")
     if not (math.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be a finite value > 0, got {fps!r}")
     if not (math.isfinite(slowmo) and slowmo > 0):
@@ -207,7 +204,7 @@ def render_frames(
         raise TypeError(f"result must be a replay.ReplayResult, got {type(result).__name__}")
     renderers.check(result, {"width": width, "height": height, "camera": camera,
                              "shadows": bool(shadows), "antialias": antialias})  # fmt: skip
-    _check_options(result, width, height, fps, slowmo, renderers.view.model)
+    _check_options(result, fps, slowmo)
     return _pool_frames(renderers.take(), _frames(result, fps, slowmo, overlay))
 
 
@@ -233,9 +230,7 @@ def _view(
     biped = models.load_model(model_name, **variant)
     m = biped.model
     camera = biped.camera if camera is None else camera
-    for name, value in (("width", width), ("height", height)):
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 2:
-            raise ValueError(f"{name} must be an integer >= 2 pixels, got {value!r}")
+    _check_size(model_name, m, width, height)
     if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
         cameras = [m.camera(c).name for c in range(m.ncam)]
         raise ValueError(f"unknown camera {camera!r} in {model_name!r}; available: {cameras}")
@@ -260,8 +255,8 @@ def _job(
     """The render processes' `Job` of a replay, with its options checked."""
     if not isinstance(result, ReplayResult):
         raise TypeError(f"result must be a replay.ReplayResult, got {type(result).__name__}")
+    _check_options(result, fps, slowmo)
     view, _ = _view(result.model, result.variant, width, height, shadows, camera, antialias)
-    _check_options(result, width, height, fps, slowmo, view.model)
     return Job(view=view, frames=_frames(result, fps, slowmo, overlay))
 
 
@@ -364,15 +359,6 @@ def start_renderers(
         ValueError: bad size, camera, antialias or workers.
     """
     view, biped = _view(model, dict(variant or {}), width, height, shadows, camera, antialias)
-    m = view.model
-    for name, value in (("width", width), ("height", height)):
-        if value % 2:
-            raise ValueError(f"{name} must be even (H.264 with yuv420p), got {value}")
-    if width > m.vis.global_.offwidth or height > m.vis.global_.offheight:
-        raise ValueError(
-            f"{width}x{height} exceeds the offscreen buffer of {model!r} "
-            f"({m.vis.global_.offwidth}x{m.vis.global_.offheight})"
-        )
     return Renderers(biped.name, dict(biped.variant), view, _check_workers(workers))
 
 
