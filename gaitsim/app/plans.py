@@ -73,7 +73,8 @@ def cyclic_chains(
 #: The committed kaddar9 sweeps in ``results/`` and the parameters of their points (the
 #: README's ``gaitsim sweep cyclic`` commands): notebook 02 reads them in full mode with
 #: exactly these keys, and a test checks that every point is committed. Bound, active and
-#: passive arms every 0.1 m/s from 0.4 to 2.2 m/s; the k-scan every 0.25 N*m/rad from 0 to 10
+#: passive arms every 0.1 m/s from 0.4 to 2.2 m/s, passive arms on the k = 4.8 N*m/rad spring
+#: likewise (active arms on it at 1.0 and 1.4 m/s); the k-scan every 0.25 N*m/rad from 0 to 10
 #: (the first resonance of eq. (23) is at k = 8.1-8.3 N*m/rad for the non-resonant optimum's
 #: T = 0.37 s).
 COMMITTED_SPEEDS = tuple(round(0.4 + 0.1 * i, 1) for i in range(19))  # 0.4, 0.5, ..., 2.2
@@ -89,7 +90,8 @@ def committed_cyclic() -> dict[str, list[list[dict[str, Any]]]]:
             ["bound", "active"], [0.0], list(COMMITTED_SPEEDS), **base
         )
         + cyclic_chains(["passive"], [0.0], list(COMMITTED_PASSIVE_SPEEDS), **base),
-        "kaddar9_cyclic_spring.csv": cyclic_chains(["active"], [4.8], [1.0, 1.4], **base),
+        "kaddar9_cyclic_spring.csv": cyclic_chains(["active"], [4.8], [1.0, 1.4], **base)
+        + cyclic_chains(["passive"], [4.8], list(COMMITTED_SPEEDS), **base),
         "kaddar9_cyclic_kscan.csv": cyclic_chains(
             ["passive"], list(COMMITTED_KSCAN), [1.0], k_scan=True, **base
         ),
