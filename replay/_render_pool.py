@@ -41,7 +41,6 @@ import pickle
 import re
 import selectors
 import signal
-import struct
 import subprocess
 import sys
 import time
@@ -209,7 +208,7 @@ def _spawn() -> _Worker:
 def _send(w: _Worker, blob: bytes) -> None:
     """Sends a process a pickled message; a process that died already says why later."""
     with contextlib.suppress(BrokenPipeError):
-        worker.write_all(w.requests, struct.pack("<Q", len(blob)) + blob)
+        worker.write_blob(w.requests, blob)
 
 
 def _read_into(fd: int, view: memoryview) -> bool:

@@ -43,10 +43,10 @@ __all__ = [
     "read_exact",
     "read_blob",
     "read_job",
-    "send_blob",
     "serve",
     "View",
     "write_all",
+    "write_blob",
 ]
 
 ANTIALIAS = ("fxaa", "msaa", "none")
@@ -299,14 +299,13 @@ def serve(view: View, requests: int, frames: int) -> None:
         _send_error(frames, exc)
 
 
-def send_blob(fd: int, obj: Any) -> None:
-    """Writes ``obj`` pickled to ``fd``, after its length (8 bytes): see `read_blob`."""
-    blob = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+def write_blob(fd: int, blob: bytes) -> None:
+    """Writes a pickled message to ``fd``, after its length (8 bytes): see `read_blob`."""
     write_all(fd, struct.pack("<Q", len(blob)) + blob)
 
 
 def read_blob(fd: int) -> Any:
-    """The object `send_blob` wrote to the other end of ``fd``, or None at the end of the stream."""
+    """The object `write_blob` wrote to the other end of ``fd``; None at the end of the stream."""
     head = read_exact(fd, 8)
     if head is None:
         return None
@@ -317,7 +316,7 @@ def read_blob(fd: int) -> Any:
 
 
 def read_job(fd: int) -> View:
-    """The `View` a fresh interpreter's worker receives first (`send_blob`)."""
+    """The `View` a fresh interpreter's worker receives first (`write_blob`)."""
     view = read_blob(fd)
     if view is None:
         raise EOFError("no view received")

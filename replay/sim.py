@@ -295,22 +295,30 @@ class ReplayResult:
         )
 
 
-def _set_friction(biped: models.Biped, mu: float) -> None:
+def _floor_contact_geoms(biped: models.Biped) -> list[int]:
+    """The floor and every foot contact geom: what the friction and contact options set."""
     m = biped.model
-    for g in [m.geom(biped.floor_geom).id, *(m.geom(n).id for n in biped.all_contact_geoms)]:
-        m.geom_friction[g, 0] = mu
+    return [m.geom(biped.floor_geom).id, *(m.geom(n).id for n in biped.all_contact_geoms)]
+
+
+def _set_friction(biped: models.Biped, mu: float) -> None:
+    biped.model.geom_friction[_floor_contact_geoms(biped), 0] = mu
+
+
+def contact_of(biped: models.Biped) -> tuple[float, float]:
+    """The biped's (physics step, feet-floor contact time constant), s."""
+    m = biped.model
+    return float(m.opt.timestep), float(np.min(m.geom_solref[_floor_contact_geoms(biped), 0]))
 
 
 def _set_contact(b: models.Biped, timestep: float | None, timeconst: float | None) -> None:
     """Sets the physics step and the feet-floor contacts' time constant; checks the pair."""
-    m = b.model
     if timestep is not None:
-        m.opt.timestep = timestep
-    geoms = [m.geom(b.floor_geom).id, *(m.geom(n).id for n in b.all_contact_geoms)]
+        b.model.opt.timestep = timestep
     if timeconst is not None:
-        m.geom_solref[geoms, 0] = timeconst
-    dt, tc = float(m.opt.timestep), float(np.min(m.geom_solref[geoms, 0]))
+        b.model.geom_solref[_floor_contact_geoms(b), 0] = timeconst
     if timestep is not None or timeconst is not None:
+        dt, tc = contact_of(b)
         if tc < 2 * dt:  # MuJoCo would silently clamp it to 2 timesteps
             raise TrajectoryError(
                 f"contact_timeconst must be >= 2 x timestep = {2 * dt:g} s (MuJoCo clamps a"
@@ -464,14 +472,11 @@ def resolved(
         controller = default_controller(biped)
     if gains is None:
         gains = default_task_gains() if controller in BASE_TRACKING else default_gains()
-    m = biped.model if biped is not None else None
-    timestep = options.timestep
-    if timestep is None:
-        timestep = float(m.opt.timestep)
-    timeconst = options.contact_timeconst
-    if timeconst is None:
-        geoms = [m.geom(biped.floor_geom).id, *(m.geom(n).id for n in biped.all_contact_geoms)]
-        timeconst = float(np.min(m.geom_solref[geoms, 0]))
+    timestep, timeconst = options.timestep, options.contact_timeconst
+    if timestep is None or timeconst is None:
+        model_dt, model_tc = contact_of(biped)
+        timestep = model_dt if timestep is None else timestep
+        timeconst = model_tc if timeconst is None else timeconst
     same = (controller, timestep, timeconst) == (
         options.controller,
         options.timestep,

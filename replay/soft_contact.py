@@ -47,11 +47,6 @@ class SoftContactComputedTorque:
         self.clipped_steps = 0
         self.worst_residual = 0.0
 
-    def _qfrc(self, data: mujoco.MjData, qacc: np.ndarray) -> np.ndarray:
-        data.qacc[:] = qacc
-        mujoco.mj_inverseSkip(self.biped.model, data, mujoco.mjtStage.mjSTAGE_VEL, 1)
-        return np.array(data.qfrc_inverse)
-
     def __call__(
         self,
         data: mujoco.MjData,

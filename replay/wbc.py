@@ -159,13 +159,15 @@ class _WholeBody:
         """`replay.control.Controller`: the controls at the reference sample and phase."""
         return self(data, reference.qpos, reference.qvel, reference.qacc, tuple(phase.contacts))
 
-    def _tracking(
+    def _desired(
         self, data: mujoco.MjData, qpos_ref: np.ndarray, qvel_ref: np.ndarray, qacc_ref: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The desired accelerations (PD law on every coordinate) and their weights, (nv,) each."""
+    ) -> np.ndarray:
+        """The desired accelerations (PD law on every coordinate), (nv,).
+
+        The objective weighs them by `tracking_weight`.
+        """
         g = self.gains
-        desired = qacc_ref + g.kd * (qvel_ref - data.qvel) + g.kp * (qpos_ref - data.qpos)
-        return desired, self.tracking_weight.copy()
+        return qacc_ref + g.kd * (qvel_ref - data.qvel) + g.kp * (qpos_ref - data.qpos)
 
 
 class WholeBodyQP(_WholeBody):
@@ -211,7 +213,7 @@ class WholeBodyQP(_WholeBody):
         T[:, nv:] = -jac[:, self.act].T * self.inv_gear[:, None]
         t0 = h[self.act] * self.inv_gear
         # objective 1/2 x'Hx + f'x
-        desired, weight = self._tracking(data, qpos_ref, qvel_ref, qacc_ref)
+        desired, weight = self._desired(data, qpos_ref, qvel_ref, qacc_ref), self.tracking_weight
         H = np.zeros((n, n))
         H[:nv, :nv] = np.diag(weight)
         H[nv:, nv:] += w.force * np.eye(2 * k)
@@ -328,10 +330,6 @@ class SoftWholeBody(_WholeBody):
         """Controller calls whose controls were clipped to ``ctrlrange``."""
         return self._exact.clipped_steps
 
-    def _qfrc(self, data: mujoco.MjData, qacc: np.ndarray) -> np.ndarray:
-        """MuJoCo's inverse dynamics ``qfrc_inverse(qacc)`` at the state (the exact solve's)."""
-        return self._exact._qfrc(data, qacc)
-
     def __call__(
         self,
         data: mujoco.MjData,
@@ -341,8 +339,8 @@ class SoftWholeBody(_WholeBody):
         contacts: tuple[str, ...] = (),
     ) -> np.ndarray:
         """Returns the actuator controls (nu,) at the state in ``data`` (position, velocity)."""
-        w, g, nv = self.weights, self.gains, self.biped.nv
-        des = qacc_ref + g.kd * (qvel_ref - data.qvel) + g.kp * (qpos_ref - data.qpos)
+        w, nv = self.weights, self.biped.nv
+        des = self._desired(data, qpos_ref, qvel_ref, qacc_ref)
         # r0 = qfrc_inverse(des) and G = its forward differences, in MuJoCo (mjd_inverseFD)
         r0, g_t = np.empty(nv), np.empty((nv, nv))
         soft_kernels.inverse_jacobian(

@@ -154,7 +154,9 @@ def validate(
     mp4_path = None if video is None else out_dir / video
     with contextlib.ExitStack() as stack:
         # the video's render processes set up their OpenGL while the replay runs (a core each)
-        warm = None if mp4_path is None else stack.enter_context(_renderers(trajectory))
+        warm = None if mp4_path is None else _renderers(trajectory)
+        if warm is not None:
+            stack.enter_context(warm)
         return _validate(
             trajectory, options, result_paths=(out_dir, rrd_path, mp4_path), slowmo=slowmo,
             log=log, extra=extra, push_margin=push_margin, renderers=warm,
@@ -162,13 +164,16 @@ def validate(
 
 
 def _renderers(trajectory: GaitTrajectory) -> Any:
-    """The video's render processes, started now; none (a null context) where they cannot be."""
+    """The video's render processes, started now; None where they cannot be.
+
+    The video then starts its own, and reports why they fail.
+    """
     from replay import video
 
     try:
         return video.start_renderers(trajectory.model, trajectory.variant)
-    except (ImportError, OSError, RuntimeError, ValueError):  # reported by the video itself
-        return contextlib.nullcontext()
+    except (ImportError, OSError, RuntimeError, ValueError):
+        return None
 
 
 def _validate(
@@ -217,9 +222,8 @@ def _validate(
             _say(log, f"no video: the replay recorded no sample ({result.failure})")
             mp4_path = None
         elif mp4_path is not None:
-            warm = renderers if hasattr(renderers, "take") else None
             frames, seconds["video"] = _render(
-                result, outset.path(mp4_path), slowmo, rrd_path, warm
+                result, outset.path(mp4_path), slowmo, rrd_path, renderers
             )
     return ValidationRun(result, report, report_path, rrd_path, mp4_path, frames, seconds, margin)
 
