@@ -267,7 +267,9 @@ def _run(trajectory, perts, options, record, nthread, wall0, log_inputs) -> Batc
     scratch: dict[int, mujoco.MjData] = {}
     for i, p in enumerate(perts):
         m = sims[i].model
-        d = scratch.setdefault(id(m), mujoco.MjData(m))
+        if id(m) not in scratch:  # one MjData per distinct model (not one per copy)
+            scratch[id(m)] = mujoco.MjData(m)
+        d = scratch[id(m)]
         initial_state(trajectory, sims[i], d, p)
         mujoco.mj_getState(m, d, states[i], _STATE)
     backend = BatchBackend([b.model for b in sims], states, nthread)

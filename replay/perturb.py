@@ -104,11 +104,11 @@ def perturb_state(
     mujoco.mj_kinematics(biped.model, data)
     lowest = min(data.site(s).xpos[2] for s in stance)
     data.qpos[biped.root_index("z")] -= lowest
-    mujoco.mj_forward(biped.model, data)
+    mujoco.mj_kinematics(biped.model, data)
+    mujoco.mj_comPos(biped.model, data)  # what the site Jacobians read
     # the stance contact must not move: project the velocity onto J qvel = 0
     jac = dynamics.contact_jacobian(biped, data, tuple(stance))
     data.qvel[:] -= np.linalg.pinv(jac) @ (jac @ data.qvel)
-    mujoco.mj_forward(biped.model, data)
 
 
 def apply_push(biped: Biped, data: mujoco.MjData, impulse: float) -> None:

@@ -358,11 +358,14 @@ def load_bipeds(
 def initial_state(
     trajectory: GaitTrajectory, biped: models.Biped, data: mujoco.MjData, pert
 ) -> None:
-    """Writes the reference's initial state into ``data``, with the perturbation's noise."""
+    """Writes the reference's initial state into ``data``, with the perturbation's noise.
+
+    Only the state is written (what `mujoco.mj_getState` reads); the backends compute its
+    stages themselves.
+    """
     mujoco.mj_resetData(biped.model, data)
     data.qpos[:] = trajectory.qpos[0]
     data.qvel[:] = trajectory.qvel[0]
-    mujoco.mj_forward(biped.model, data)
     if pert is not None and not pert.is_identity():
         perturb_state(biped, data, pert, stance=trajectory.phases[0].contacts)
 
