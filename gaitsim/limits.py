@@ -143,6 +143,8 @@ LIMITS: dict[str, Limit] = {
     "torque_limit": _pos(10000.0, "N*m"),
     "velocity_limit": _pos(1000.0, "rad/s"),
     "d_max": Limit(0.2, 2.0, "m", low_open=True, why="a step shorter than two legs"),
+    "takeoff_margin": _nonneg(1.0, "m/s", "a take-off margin of at most 1 m/s"),
+    "landing_decel": _pos(1000.0, "m/s^2", "a heel braking at most 100 g"),
     "cyclic_starts": Limit(1, 64, "", integer=True, why="local optimisations are bounded"),
     "replay_steps": Limit(0, 1000, "steps", integer=True, why="0: no replay"),
     # roussel4 (Roussel et al.)

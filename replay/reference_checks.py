@@ -15,6 +15,7 @@ __all__ = ["check_reference"]
 
 _ROUNDING = 1e-9  # m
 _FORCE_ROUNDING = 1e-9  # N: a reaction the optimiser put on its cone or at zero, to rounding
+_IMPACT_ROUNDING = 1e-7  # N*s and m/s: a passive impact's impulses and take-off, to rounding
 
 
 def check_reference(
@@ -23,9 +24,10 @@ def check_reference(
     """Checks one step of the reference.
 
     Checks the reference contact forces (unilateral, friction), swing clearance by forward
-    kinematics, the impulsive reactions and take-off of each reset event, and joint/torque
-    limits. When the trajectory has no reference forces, they are recomputed
-    by contact-consistent inverse dynamics.
+    kinematics, the impulsive reactions and take-off of each reset and each passive impact
+    (the feet of a ``takeoff`` event at its instant leave), and joint/torque limits. When the
+    trajectory has no reference forces, they are recomputed by contact-consistent inverse
+    dynamics.
     """
     src = "reference"
     out: list[checks.CheckResult] = []
@@ -82,24 +84,32 @@ def check_reference(
                 )
             )
     for ev in trajectory.events:
-        if ev.kind != "impulsive_reset":
+        if ev.kind not in ("impulsive_reset", "impact"):
             continue
         imp = {k: np.asarray(v) for k, v in ev.data.items() if k.startswith("ground_")}
         if not imp:
             imp = {k: np.asarray(v) for k, v in ev.data.items() if k.startswith("impulse_")}
-        out.append(checks.impulsive_unilateral(ev.t, imp, source=src, step=0, tol=1e-9))
-        out.append(checks.impulsive_friction(ev.t, imp, mu=mu, source=src, step=0, tol=1e-9))
-        if "qvel_plus" in ev.data:
+        # a passive impact's reaction and take-off were found by an optimiser: judged to its
+        # rounding (an impulse or a take-off velocity on its bound at 0, to 1e-7)
+        tol = 1e-9 if ev.kind == "impulsive_reset" else _IMPACT_ROUNDING
+        if imp:
+            out.append(checks.impulsive_unilateral(ev.t, imp, source=src, step=0, tol=tol))
+            out.append(checks.impulsive_friction(ev.t, imp, mu=mu, source=src, step=0, tol=tol))
+        # the feet that leave: an impulsive reset's hind foot, a passive impact's take-off event
+        leaving = list(ev.contacts[1:]) if ev.kind == "impulsive_reset" else []
+        for other in trajectory.events:
+            if other.kind == "takeoff" and abs(other.t - ev.t) <= 1e-9 and ev.kind == "impact":
+                leaving += [s for s in other.contacts if s not in leaving]
+        if "qvel_plus" in ev.data and (leaving or ev.kind == "impulsive_reset"):
             i = int(np.argmin(np.abs(t - ev.t)))
             d = at(trajectory.qpos[i], np.asarray(ev.data["qvel_plus"]))
-            hind = [s for s in ev.contacts[1:]]
             vz = (
-                min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in hind)
-                if hind
+                min(float(dynamics.contact_velocity(biped, d, (s,))[0, 1]) for s in leaving)
+                if leaving
                 else 0.0
             )
             out.append(
-                checks.takeoff(ev.t, vz, source=src, step=0, tol=1e-9, contact=",".join(hind))
+                checks.takeoff(ev.t, vz, source=src, step=0, tol=tol, contact=",".join(leaving))
             )
     out += checks.model_limits(biped, t, trajectory.qpos, trajectory.ctrl, source=src, step=0)
     return out

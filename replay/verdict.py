@@ -19,7 +19,10 @@ and the first one gives the class by its name (`CHECK_CLASSES`); the ``completed
 records that the run ended early, gives the class of the run's failure string
 (`FAILURE_CLASSES`). A first failure of class ``tracking``, ``fall`` or ``missed_event`` becomes
 ``torque_limit`` when the applied torques sat on an actuator limit (were clipped) at or before
-its time: the controller asked for more than the motors give.
+its time: the controller asked for more than the motors give. A missed take-off whose reference
+leaves the floor slower than 1 mm/s (on the optimiser's bound), or a failing impact impulse
+whose reference sits on its bound, says so in ``gait_margin``: the gait has no margin there,
+whatever the controller.
 """
 
 from __future__ import annotations
@@ -149,6 +152,9 @@ class Cause:
         ended: how the run ended early ("" when it completed its steps).
         ended_kind: the class of ``ended`` (`FAILURE_CLASSES`), "" when it did not.
         note: what turned the class into ``torque_limit`` (the first saturated torque), or "".
+        gait_margin: where a failing quantity has no margin in the reference itself (a missed
+            take-off whose reference leaves at 0 m/s, an impact impulse on its bound), or "":
+            what to change in the gait.
     """
 
     kind: str
@@ -157,6 +163,7 @@ class Cause:
     ended: str = ""
     ended_kind: str = ""
     note: str = ""
+    gait_margin: str = ""
 
     def to_json(self) -> dict[str, Any]:
         """JSON data."""
@@ -167,6 +174,7 @@ class Cause:
             "ended": self.ended,
             "ended_class": self.ended_kind,
             "note": self.note,
+            "gait_margin": self.gait_margin,
         }
 
 
@@ -216,6 +224,10 @@ def _saturation(result: Any, until: float | None) -> str:
     return f"torque of {name} at its limit {result.ctrl[i, j]:.4g} N*m at t = {result.t[i]:.3f} s"
 
 
+# a reference quantity this close to its bound has no margin (m/s; N*s)
+_NO_MARGIN = {"takeoff": 1e-3, "impulsive_unilateral": 1e-3, "impulsive_friction": 1e-3}
+
+
 def simulation_cause(result: Any) -> Cause | None:
     """The cause of the simulation's failure (None when it holds); see the module."""
     sim = [c for c in result.checks if c.source == "simulation"]
@@ -237,7 +249,42 @@ def simulation_cause(result: Any) -> Cause | None:
     why = f"{CAUSES[kind]}" + (f" ({note})" if note else "") + f"; first failing: {quantity.text()}"
     if ended:
         why += f"; the run ended: {ended}"
-    return Cause(kind, quantity, why, ended, failure_class(ended) if ended else "", note)
+    margin = _gait_margin(result)
+    if margin:
+        why += f"; {margin}"
+    return Cause(kind, quantity, why, ended, failure_class(ended) if ended else "", note, margin)
+
+
+def _gait_margin(result: Any) -> str:
+    """What the reference leaves of margin where the simulation failed, when it leaves none.
+
+    A failing simulated take-off or impact impulse whose reference counterpart sits on its bound
+    (a take-off slower than 1 mm/s, an impulse within 1 mN*s of its bound): the gait has no
+    margin for a touchdown that differs from the reference's.
+    """
+    failed = {c.name for c in result.checks if c.source == "simulation" and not c.passed}
+    ref: dict[str, list] = {}
+    for c in result.checks:
+        if c.source == "reference" and c.name in _NO_MARGIN and c.name in failed:
+            ref.setdefault(c.name, []).append(c)
+    notes = []
+    tko = ref.get("takeoff", [])
+    if tko and min(c.margin for c in tko) < _NO_MARGIN["takeoff"]:
+        worst = min(c.worst for c in tko)
+        notes.append(
+            f"the reference itself leaves the floor at {round(1000 * worst, 1) + 0.0:.1f} mm/s, on"
+            " its bound: a gait with no take-off margin (re-optimise it with one, e.g. gaitsim"
+            " generate cyclic --takeoff-margin 0.02)"
+        )
+    names = ("impulsive_unilateral", "impulsive_friction")
+    bound = [n for n in names if n in ref and min(c.margin for c in ref[n]) < _NO_MARGIN[n]]
+    if bound:
+        least = min(c.margin for n in bound for c in ref[n])
+        notes.append(
+            f"the reference's own impact impulses sit on their bound ({', '.join(bound)}, margin"
+            f" {least + 0.0:.2g} N*s): a gait with no margin at its impact"
+        )
+    return "; ".join(notes)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -304,6 +351,8 @@ class Verdict:
                 f" {self.steps_completed}/{self.steps} steps: {sc.kind}{note}"
                 f" (first failing: {sc.first.text()}){ended}"
             )
+            if sc.gait_margin:
+                sim += f"; {sc.gait_margin}"
         out = f"{head}; {sim}"
         if self.push_margin is not None:
             out += f"; {self.push_margin.text()}"

@@ -71,28 +71,40 @@ def replay_10(ballistic_gait):
 
 
 @pytest.fixture(scope="session")
-def committed_optimum():
-    """A function (arms, speed) -> a committed kaddar9 speed-sweep optimum (8 starts) as a
-    trajectory, rebuilt from its point's optimisation variables (cached per arms and speed)."""
-    import functools
+def committed_x():
+    """A function (arms, speed) -> the optimisation variables of a committed kaddar9
+    speed-sweep optimum (8 starts), read from its point in ``results/``."""
     import json
 
     import numpy as np
 
     from gaitsim.app import sweep
-    from gaitsim.gaits import cyclic
 
     store = REPO / "results" / "kaddar9_cyclic_speed.csv.points"
 
-    @functools.cache
-    def load(arms: str, speed: float):
+    def load(arms: str, speed: float) -> np.ndarray:
         params = {
             "generator": "cyclic", "arm_limit_deg": 60.0, "arms": arms, "k": 0.0,
             "maxiter": 200, "mu": 0.7, "replay_steps": 10, "speed": speed, "starts": 8,
         }  # fmt: skip
         rec = json.loads((store / f"{sweep.point_key(params)}.json").read_text())
+        return np.array(rec["state"]["x"])
+
+    return load
+
+
+@pytest.fixture(scope="session")
+def committed_optimum(committed_x):
+    """A function (arms, speed) -> a committed kaddar9 speed-sweep optimum (8 starts) as a
+    trajectory, rebuilt from its point's optimisation variables (cached per arms and speed)."""
+    import functools
+
+    from gaitsim.gaits import cyclic
+
+    @functools.cache
+    def load(arms: str, speed: float):
         problem = cyclic.problem_for(arms, speed=speed, k=0.0)
-        gait = cyclic.optimize(problem, np.array(rec["state"]["x"]), maxiter=0)
+        gait = cyclic.optimize(problem, committed_x(arms, speed), maxiter=0)
         return gait.trajectory(refine=10)
 
     return load

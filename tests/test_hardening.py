@@ -396,11 +396,14 @@ def test_ctrl_c_ends_a_generator_within_seconds_with_exit_130(tmp_path):
     # the cyclic multi-start (8 optimisations of about 10 s each) is still running after 4 s;
     # the ballistic generator, now about 2 s, could finish before the signal
     argv = ["generate", "cyclic", "--speed", "1.0", "-o", str(tmp_path / "g.npz")]
+    # a terminal's Ctrl-C: the child starts with SIGINT at its default even where this process
+    # ignores it (a suite started in the background by a non-interactive shell: `cmd &`)
     proc = subprocess.Popen(
         [sys.executable, "-m", "gaitsim", *argv],
         cwd=tmp_path,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     time.sleep(4.0)  # imports done, the optimisation running
     assert proc.poll() is None

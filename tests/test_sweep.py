@@ -144,7 +144,10 @@ def test_ctrl_c_ends_a_local_sweep_keeps_its_points_and_resume_recomputes_none(t
     cmd = [sys.executable, "-m", "gaitsim", "sweep", "arm-period", "--k", "0:24:1"]
     cmd += ["--executor", "local", "--workers", "2", "-o", str(out)]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # a terminal's Ctrl-C
+    )  # fmt: skip
     deadline = time.time() + 180
     while time.time() < deadline and len(sweep._point_files(store)) < 2:
         time.sleep(0.05)

@@ -11,6 +11,7 @@ from gaitsim import limits
 
 __all__ = [
     "d_max_option",
+    "gait_margin_options",
     "default_of",
     "executor_arguments",
     "limit_text",
@@ -96,6 +97,18 @@ def d_max_option(p: argparse.ArgumentParser) -> None:
     limited_option(
         p, "--d-max", "d_max", 1.0, "upper bound of the step length d (ours, not the paper's)"
     )
+
+
+def gait_margin_options(p: argparse.ArgumentParser) -> None:
+    """``--takeoff-margin`` and ``--landing-decel``: the cyclic optimiser's opt-in gait margins."""
+    limited_option(
+        p, "--takeoff-margin", "takeoff_margin", 0.0,
+        "least upward velocity of the rear foot just after the impact, m/s (the paper's: 0)",
+    )  # fmt: skip
+    limited_option(
+        p, "--landing-decel", "landing_decel", None,
+        "swing-heel approach envelope: speed <= this * (T - t) over the last tenth of the swing",
+    )  # fmt: skip
 
 
 def limited_option(

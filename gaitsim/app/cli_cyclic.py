@@ -22,6 +22,7 @@ from gaitsim.app import plans
 from gaitsim.app.cli_common import (
     d_max_option,
     executor_arguments,
+    gait_margin_options,
     limit_text,
     limited_option,
     parse_range,
@@ -60,6 +61,8 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
         torque_limit=args.torque_limit,
         velocity_limit=args.velocity_limit,
         d_max=args.d_max,
+        takeoff_margin=args.takeoff_margin,
+        landing_decel=args.landing_decel,
     )
     what = f"{args.starts} starts of SLSQP, at most {args.maxiter} iterations each"
     with progress.working(f"optimising the cyclic step ({what})"):
@@ -166,6 +169,10 @@ def _cmd_sweep(args: argparse.Namespace, out: IO[str]) -> int:
         extra["starts"] = args.starts
     if args.d_max != 1.0:  # likewise: the default bound is not in the key
         extra["d_max"] = args.d_max
+    if args.takeoff_margin:  # nor the paper's constraints (the opt-in margins' defaults)
+        extra["takeoff_margin"] = args.takeoff_margin
+    if args.landing_decel is not None:
+        extra["landing_decel"] = args.landing_decel
     plan = plans.cyclic_chains(arms, ks, speeds, k_scan=k_scan, **extra)
     rows = sweep.run_sweep("cyclic", plan, **sweep_options(args))
     _table(rows, out, k_scan=k_scan, replay_steps=args.replay_steps)
@@ -277,6 +284,7 @@ def _common(p: argparse.ArgumentParser) -> None:
         p, "--maxiter", "maxiter", 200, "SLSQP iterations (0: evaluate the initial guess only)"
     )
     d_max_option(p)
+    gait_margin_options(p)
 
 
 def add_generate(gsub: argparse._SubParsersAction) -> None:

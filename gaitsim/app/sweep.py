@@ -134,6 +134,8 @@ def solve_cyclic(
     starts: int = 1,
     seed: int = 0,
     d_max: float = 1.0,
+    takeoff_margin: float = 0.0,
+    landing_decel: float | None = None,
 ):
     """Optimises one cyclic kaddar9 step from ``x0`` (a warm start) and cold starts.
 
@@ -143,7 +145,9 @@ def solve_cyclic(
     margin); its report, with the spread of the local optima, is ``gait.solver["multistart"]``.
     With one start and a warm start, the cold start runs only when the warm one ends
     infeasible. ``maxiter`` 0 evaluates the start points without optimising. ``d_max`` bounds
-    the step length (our bound; lifted to show whether an optimum depends on it).
+    the step length (our bound; lifted to show whether an optimum depends on it);
+    ``takeoff_margin`` and ``landing_decel`` are the opt-in gait margins of
+    `cyclic_eval.StepProblem` (defaults: the paper's constraints).
 
     Returns:
         (gait, start): the `CyclicGait` and where it came from: ``"warm"``, ``"cold"`` (start
@@ -154,8 +158,9 @@ def solve_cyclic(
     from gaitsim.gaits import cyclic, cyclic_multistart
 
     problem = cyclic.problem_for(
-        arms, speed=speed, k=k, mu=mu, arm_limit_deg=arm_limit_deg, d_max=d_max
-    )
+        arms, speed=speed, k=k, mu=mu, arm_limit_deg=arm_limit_deg, d_max=d_max,
+        takeoff_margin=takeoff_margin, landing_decel=landing_decel,
+    )  # fmt: skip
     warm = [] if x0 is None or len(x0) != len(problem.layout.names) else [np.asarray(x0, float)]
     if starts <= 1:
         best, label = None, ""
@@ -182,6 +187,7 @@ def _cyclic_point(
     Params: ``arms``, ``k``, ``speed`` and optionally ``mu``, ``arm_limit_deg``, ``maxiter``
     (0: no optimisation), ``starts`` (default 1; more: the multi-start of `solve_cyclic`) and
     its ``seed`` (default 0), ``d_max`` (the step-length bound, default 1.0 m),
+    ``takeoff_margin`` (m/s, default 0) and ``landing_decel`` (m/s^2, default none),
     ``replay_steps`` (default 10; 0 skips the physics replay). See `solve_cyclic` for the warm
     start and its cold retry.
     """
@@ -204,6 +210,8 @@ def _cyclic_point(
         starts=int(params.get("starts", 1)),
         seed=int(params.get("seed", 0)),
         d_max=float(params.get("d_max", 1.0)),
+        takeoff_margin=float(params.get("takeoff_margin", 0.0)),
+        landing_decel=params.get("landing_decel"),
     )
     problem = gait.problem
     multi = gait.solver.get("multistart")
@@ -532,6 +540,8 @@ def _validate_points(generator: str, chains: Sequence[Sequence[dict[str, Any]]])
             "mu": "mu",
             "arm_limit_deg": "arm_limit_deg",
             "d_max": "d_max",
+            "takeoff_margin": "takeoff_margin",
+            "landing_decel": "landing_decel",
         },
     }[generator]
     integers = {"starts": "starts", "maxiter": "maxiter", "replay_steps": "replay_steps"}
@@ -545,7 +555,8 @@ def _validate_points(generator: str, chains: Sequence[Sequence[dict[str, Any]]])
             for key, value in point.items():
                 name = names.get(key) or integers.get(key)
                 if name is not None:
-                    limits.check(name, value, field=key, optional=key in ("mu", "arm_limit_deg"))
+                    optional = key in ("mu", "arm_limit_deg", "landing_decel")
+                    limits.check(name, value, field=key, optional=optional)
 
 
 def run_sweep(

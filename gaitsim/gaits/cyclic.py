@@ -53,10 +53,14 @@ def problem_for(
     torque_limit: float | None = None,
     velocity_limit: float | None = None,
     d_max: float = 1.0,
+    takeoff_margin: float = 0.0,
+    landing_decel: float | None = None,
 ) -> StepProblem:
     """Builds the step problem for a kaddar9 variant at speed V (m/s).
 
-    ``d_max`` bounds the step length d (m; default 1.0, our bound, not the paper's).
+    ``d_max`` bounds the step length d (m; default 1.0, our bound, not the paper's);
+    ``takeoff_margin`` (m/s, default 0: the paper's) and ``landing_decel`` (m/s^2, default None:
+    unbounded) are the opt-in gait margins of `StepProblem`.
 
     Raises:
         gaitsim.limits.LimitError: a number outside its documented limit (`gaitsim.limits`, the
@@ -69,6 +73,8 @@ def problem_for(
     limits.check("torque_limit", torque_limit, optional=True)
     limits.check("velocity_limit", velocity_limit, optional=True)
     limits.check("d_max", d_max)
+    limits.check("takeoff_margin", takeoff_margin)
+    limits.check("landing_decel", landing_decel, optional=True)
     variant: dict[str, Any] = {"arms": arms}
     if arms != "bound":
         variant["k"] = float(k)
@@ -83,6 +89,8 @@ def problem_for(
         torque_limit=torque_limit,
         velocity_limit=velocity_limit,
         d_max=float(d_max),
+        takeoff_margin=float(takeoff_margin),
+        landing_decel=None if landing_decel is None else float(landing_decel),
     )
 
 
@@ -542,7 +550,7 @@ def fine_check(gait: CyclicGait, fine: Evaluation) -> dict[str, Any]:
     res.append(checks.impulsive_unilateral(fine.T_ds, imp, source="reference", tol=i_tol))
     res.append(checks.impulsive_friction(fine.T_ds, imp, mu=mu, source="reference", tol=i_tol))
     g = fine.groups
-    takeoff_v = float(np.min(fine.ineq[g["takeoff"]])) * 0.1
+    takeoff_v = float(np.min(fine.ineq[g["takeoff"]])) * 0.1 + problem.takeoff_margin
     res.append(checks.takeoff(fine.T_ds, takeoff_v, source="reference", tol=_TOL * 0.1,
                               contact="right_heel,right_toe"))  # fmt: skip
     # double support: the front toe above the floor until it lands at the end, the rear heel

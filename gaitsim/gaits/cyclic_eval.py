@@ -82,6 +82,13 @@ class StepProblem:
             knee-forward branch (a modelling choice; the paper is silent).
         d_max: upper bound of the step length d, m (ours, not the paper's: 1.0 m keeps the
             search box bounded; a sweep lifts it to show whether an optimum depends on it).
+        takeoff_margin: least vertical velocity of the rear foot just after the impact, m/s
+            (the paper's take-off condition is 0; a margin is ours, opt-in: an optimum on the
+            bound 0 has none for a simulated touchdown that differs from the reference's).
+        landing_decel: the swing heel's approach envelope, m/s^2, or None: over the last
+            tenth of the single support its speed stays below ``landing_decel * (T - t)``
+            (the paper bounds only its height and asks it to arrive at rest; ours, opt-in: the
+            fast optima bring it from 1–1.3 m/s to rest within their last 10 ms).
     """
 
     biped: Biped
@@ -97,6 +104,8 @@ class StepProblem:
     zmp_margin: float = 0.002
     dense_clearance: bool = True
     d_max: float = 1.0
+    takeoff_margin: float = 0.0
+    landing_decel: float | None = None
 
     @property
     def arms(self) -> str:
@@ -510,6 +519,30 @@ def _dense_swing_heights(info: dict) -> np.ndarray:
     )
 
 
+def _landing_envelope(problem: StepProblem, info: dict) -> np.ndarray:
+    """``landing_decel``'s rows: (a_max (T - t))^2 - |v_heel|^2 over the last tenth, / 0.01."""
+    geo = ks.Geometry.kaddar9()
+    T_ss = info["T"] - info["T_ds"]
+    s = np.linspace(0.0, 1.0, 20 * problem.n_ss + 1)
+    t = T_ss * s
+    chain, rates, accs, hip = _ss_locomotion(geo, info["ss_start"], info["end"], t, T_ss)
+    ankle = ks.swing_ankle(geo, hip, *((chain[c], rates[c], accs[c]) for c in ("a4", "a5")))
+    phi2 = (chain["phi2"], rates["phi2"], accs["phi2"])
+    tail = landing_rows(s.size)
+    vel = ks.point_motion(ankle, phi2, geo.heel)[1][tail]
+    reach = problem.landing_decel * T_ss * (1.0 - s[tail])
+    return (reach**2 - (vel**2).sum(1)) / 0.01
+
+
+def landing_rows(n: int) -> slice:
+    """The samples of a dense grid of ``n`` that ``landing_decel`` bounds: its last tenth.
+
+    The touchdown itself is left out: the heel is at rest there, a row 0 <= 0 with a zero
+    gradient.
+    """
+    return slice(int(0.9 * n), n - 1)
+
+
 def _ds_end_arms(v: dict[str, float]) -> _Boundary:
     return _Boundary(
         {"a6": v["a6@Tds"], "a7": v["a7@Tds"]}, {"a6": v["a6d@Tds"], "a7": v["a7d@Tds"]}
@@ -554,7 +587,7 @@ def evaluate(problem: StepProblem, x: np.ndarray, *, refine: int = 1) -> Evaluat
     mujoco.mj_kinematics(biped.model, data)
     mujoco.mj_comPos(biped.model, data)
     vz = dynamics.contact_velocity(biped, data, ("right_heel", "right_toe"))[:, 1]
-    groups["takeoff"] = vz / 0.1
+    groups["takeoff"] = (vz - problem.takeoff_margin) / 0.1
     # feet above the floor: double support front toe and rear heel (interior nodes), and the
     # rear heel at the end of the double support too (the front toe lands there; the rear heel
     # must not: unchecked, optima at 0.4-0.5 m/s put it 30 um under the floor at take-off)
@@ -579,6 +612,8 @@ def evaluate(problem: StepProblem, x: np.ndarray, *, refine: int = 1) -> Evaluat
     acc_heel = dynamics.contact_jacobian(biped, data, ("right_heel",))[1] @ ss.qacc[-1]
     acc_heel += dynamics.contact_jacobian_dot_qvel(biped, data, ("right_heel",))[1]
     groups["heel_landing"] = np.array([acc_heel]) / 10.0
+    if problem.landing_decel is not None:  # the heel's approach, opt-in (`StepProblem`)
+        groups["landing_decel"] = _landing_envelope(problem, info)
     # knee flexion >= knee_min on the closed legs: reach = 1 - cos(flexion / 2)
     reach_min = 1.0 - np.cos(problem.knee_min / 2)
     groups["reach"] = (np.r_[ds.reach, info["reach_T"]] - reach_min) / 0.01

@@ -28,7 +28,7 @@ import numpy as np
 
 from gaitsim.gaits import dual as xp
 from gaitsim.gaits import kaddar_step as ks
-from gaitsim.gaits.cyclic_eval import _ARM_MARGIN, _LEGS, _RELABEL, StepProblem
+from gaitsim.gaits.cyclic_eval import _ARM_MARGIN, _LEGS, _RELABEL, StepProblem, landing_rows
 
 __all__ = ["Planar", "planar_model", "value_and_jacobian", "values"]
 
@@ -337,6 +337,7 @@ class _Key:
     names: tuple[str, ...]
     rows: int
     nu: int
+    landing: bool = False
 
 
 def _key_and_args(problem: StepProblem) -> tuple[_Key, dict]:
@@ -355,13 +356,16 @@ def _key_and_args(problem: StepProblem) -> tuple[_Key, dict]:
             "arm_limit": problem.arm_limit or 0.0,
             "torque_limit": problem.torque_limit or 0.0,
             "velocity_limit": problem.velocity_limit or 0.0,
+            "takeoff_margin": problem.takeoff_margin,
+            "landing_decel": problem.landing_decel or 0.0,
         }
     )
     rows = 9 if problem.arms == "passive" else biped.nv
     key = _Key(st, problem.arms, problem.n_ds, problem.n_ss, problem.dense_clearance,
                problem.arm_limit is not None and problem.has_arms,
                problem.torque_limit is not None, problem.velocity_limit is not None,
-               problem.layout.names, rows, biped.nu)  # fmt: skip
+               problem.layout.names, rows, biped.nu,
+               problem.landing_decel is not None)  # fmt: skip
     return key, {k: np.asarray(v, float) for k, v in prm.items()}
 
 
@@ -573,6 +577,18 @@ def _ss_torques(key: _Key, prm, mm, h, jac, qacc):
     return sol[:, :nu], sol[:, nu:]
 
 
+def _dense_swing(geo, info, n: int):
+    """The swing ankle's (pos, vel, acc) and the swing foot angle's on the dense grid of n."""
+    t = info["T_ss"] * np.linspace(0.0, 1.0, n)
+    chain, rates, accs, hip = _ss_legs(geo, info["s0"], info["end"], t, info["T_ss"])
+    ankle = hip
+    link = np.array([0.0, -1.0])
+    for c, length in (("a4", geo.thigh), ("a5", geo.shin)):
+        p, vv, aa = _term(chain[c], rates[c], accs[c], length * link)
+        ankle = (ankle[0] + p, ankle[1] + vv, ankle[2] + aa)
+    return ankle, (chain["phi2"], rates["phi2"], accs["phi2"])
+
+
 def _simpson(y, duration):
     n = (y.shape[0] - 1) // 2
     w = np.ones(2 * n + 1)
@@ -608,19 +624,13 @@ def _evaluate(key: _Key, prm, x):
     qe = ds[0][-1:]
     va = qvel_after[None]
     vz = [s[1][0, 1] for s in _sites(st, prm, qe, va, va * 0, ("right_heel", "right_toe"))]
-    g["takeoff"] = xp.stack(vz) / 0.1
+    g["takeoff"] = (xp.stack(vz) - prm["takeoff_margin"]) / 0.1
     hd = _sites(st, prm, ds[0], ds[1], ds[2], ("left_toe", "right_heel"))
     heights_ds = xp.stack([s[0][:, 1] for s in hd], 1)
     g["ds_clearance"] = xp.concatenate([heights_ds[1:-1].ravel(), heights_ds[-1, 1:]]) / 0.01
+    n_dense = 20 * key.n_ss + 1
     if key.dense:
-        t = info["T_ss"] * np.linspace(0.0, 1.0, 20 * key.n_ss + 1)
-        chain, rates, accs, hip = _ss_legs(geo, info["s0"], info["end"], t, info["T_ss"])
-        ankle = hip
-        link = np.array([0.0, -1.0])
-        for c, length in (("a4", geo.thigh), ("a5", geo.shin)):
-            p, vv, aa = _term(chain[c], rates[c], accs[c], length * link)
-            ankle = (ankle[0] + p, ankle[1] + vv, ankle[2] + aa)
-        phi2 = (chain["phi2"], rates["phi2"], accs["phi2"])
+        ankle, phi2 = _dense_swing(geo, info, n_dense)
         heights = xp.stack(
             [ankle[0][:, 1] + _term(*phi2, pt)[0][:, 1] for pt in (geo.heel, geo.toe)], 1
         )
@@ -634,6 +644,13 @@ def _evaluate(key: _Key, prm, x):
     g["toe_at_T"] = heights[-1:, 1] / 0.01
     ((_, _, acc_heel),) = _sites(st, prm, ss[0][-1:], ss[1][-1:], ss[2][-1:], ("right_heel",))
     g["heel_landing"] = acc_heel[:, 1] / 10.0
+    if key.landing:  # the swing heel's approach envelope over the last tenth (`StepProblem`)
+        ankle, phi2 = _dense_swing(geo, info, n_dense)
+        heel_v = ankle[1] + _term(*phi2, geo.heel)[1]
+        rows = landing_rows(n_dense)
+        s_rows = np.linspace(0.0, 1.0, n_dense)[rows]
+        envelope = prm["landing_decel"] * info["T_ss"] * (1.0 - s_rows)
+        g["landing_decel"] = (envelope**2 - (heel_v[rows] ** 2).sum(1)) / 0.01
     reach_min = 1.0 - xp.cos(prm["knee_min"] / 2)
     g["reach"] = (xp.concatenate([reach, info["reach_T"][None]]) - reach_min) / 0.01
     end = info["end"][0]
