@@ -91,13 +91,21 @@ def target_velocity(
     """Projects the reference post-impulse velocity onto ``J_landing qvel = 0``.
 
     The projection is at the actual configuration, with the least change in the metric of the
-    mass matrix.
+    mass matrix; ``data`` must hold the position stage (MuJoCo's factor of M, ``qLD``).
     """
-    m = dynamics.mass_matrix(biped, data)
     jac = dynamics.contact_jacobian(biped, data, (landing,))
-    minv_jt = np.linalg.solve(m, jac.T)
-    correction = minv_jt @ np.linalg.solve(jac @ minv_jt, jac @ qvel_ref)
+    minv_jt = np.empty_like(jac)  # rows: M^-1 J^T, by MuJoCo's own factor of M (data.qLD)
+    mujoco.mj_solveM(biped.model, data, minv_jt, jac)
+    correction = minv_jt.T @ _solve_small(jac @ minv_jt.T, jac @ qvel_ref)
     return qvel_ref - correction
+
+
+def _solve_small(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a^-1 b`` for the contact-space system of one contact point (2 x 2, closed form)."""
+    if a.shape != (2, 2):
+        return np.linalg.solve(a, b)
+    det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    return np.array([a[1, 1] * b[0] - a[0, 1] * b[1], a[0, 0] * b[1] - a[1, 0] * b[0]]) / det
 
 
 def apply_reset(
@@ -221,8 +229,7 @@ def ideal_reset(
     """
     qvel_before = np.array(data.qvel)
     target = target_velocity(biped, data, np.asarray(event_data["qvel_a"], float), landing)
-    data.qvel[:] = target
-    mujoco.mj_forward(biped.model, data)
+    data.qvel[:] = target  # the state only: the engine computes the stages of every reset copy
     dofs = biped.actuated_dofs
     zeros = np.zeros(biped.nu)
     return ResetRecord(
