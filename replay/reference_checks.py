@@ -96,10 +96,13 @@ def check_reference(
             out.append(checks.impulsive_unilateral(ev.t, imp, source=src, step=0, tol=tol))
             out.append(checks.impulsive_friction(ev.t, imp, mu=mu, source=src, step=0, tol=tol))
         # the feet that leave: an impulsive reset's hind foot, a passive impact's take-off event
-        leaving = list(ev.contacts[1:]) if ev.kind == "impulsive_reset" else []
-        for other in trajectory.events:
-            if other.kind == "takeoff" and abs(other.t - ev.t) <= 1e-9 and ev.kind == "impact":
-                leaving += [s for s in other.contacts if s not in leaving]
+        if ev.kind == "impulsive_reset":
+            leaving = list(ev.contacts[1:])
+        else:
+            at_once = [
+                o for o in trajectory.events if o.kind == "takeoff" and abs(o.t - ev.t) <= 1e-9
+            ]
+            leaving = list(dict.fromkeys(s for o in at_once for s in o.contacts))
         if "qvel_plus" in ev.data and (leaving or ev.kind == "impulsive_reset"):
             i = int(np.argmin(np.abs(t - ev.t)))
             d = at(trajectory.qpos[i], np.asarray(ev.data["qvel_plus"]))

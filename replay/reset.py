@@ -96,16 +96,10 @@ def target_velocity(
     jac = dynamics.contact_jacobian(biped, data, (landing,))
     minv_jt = np.empty_like(jac)  # rows: M^-1 J^T, by MuJoCo's own factor of M (data.qLD)
     mujoco.mj_solveM(biped.model, data, minv_jt, jac)
-    correction = minv_jt.T @ _solve_small(jac @ minv_jt.T, jac @ qvel_ref)
-    return qvel_ref - correction
-
-
-def _solve_small(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a^-1 b`` for the contact-space system of one contact point (2 x 2, closed form)."""
-    if a.shape != (2, 2):
-        return np.linalg.solve(a, b)
+    a, b = jac @ minv_jt.T, jac @ qvel_ref  # one contact point: 2 x 2, solved in closed form
     det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-    return np.array([a[1, 1] * b[0] - a[0, 1] * b[1], a[0, 0] * b[1] - a[1, 0] * b[0]]) / det
+    lam = np.array([a[1, 1] * b[0] - a[0, 1] * b[1], a[0, 0] * b[1] - a[1, 0] * b[0]]) / det
+    return qvel_ref - minv_jt.T @ lam
 
 
 def apply_reset(

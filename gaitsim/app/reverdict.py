@@ -30,11 +30,7 @@ def reverdict_point(record: dict[str, Any]) -> dict[str, Any]:
     p, state = record["params"], record.get("state") or {}
     if record.get("status") != "ok" or not state.get("x"):
         return record
-    problem = cyclic.problem_for(
-        p["arms"], speed=float(p["speed"]), k=float(p.get("k", 0.0)), mu=float(p.get("mu", 0.7)),
-        arm_limit_deg=p.get("arm_limit_deg", 60.0), d_max=float(p.get("d_max", 1.0)),
-        takeoff_margin=float(p.get("takeoff_margin", 0.0)), landing_decel=p.get("landing_decel"),
-    )  # fmt: skip
+    problem = sweep.cyclic_problem(p)
     gait = cyclic.optimize(problem, np.asarray(state["x"], float), maxiter=0)
     traj = gait.trajectory(refine=int(p.get("refine", 10)))
     row = dict(record["result"])

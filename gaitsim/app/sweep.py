@@ -122,6 +122,18 @@ def _arm_period_point(
     return {"period": measured, "formula": models.summary(biped)["arm_period"]}, {}
 
 
+def cyclic_problem(params: dict[str, Any]):
+    """The `cyclic_eval.StepProblem` of a cyclic sweep point's params (their defaults absent)."""
+    from gaitsim.gaits import cyclic
+
+    p = params
+    return cyclic.problem_for(
+        p["arms"], speed=float(p["speed"]), k=float(p.get("k", 0.0)), mu=float(p.get("mu", 0.7)),
+        arm_limit_deg=p.get("arm_limit_deg", 60.0), d_max=float(p.get("d_max", 1.0)),
+        takeoff_margin=float(p.get("takeoff_margin", 0.0)), landing_decel=p.get("landing_decel"),
+    )  # fmt: skip
+
+
 def solve_cyclic(
     arms: str,
     speed: float,

@@ -48,15 +48,13 @@ def bound_by(record: dict[str, Any], d_max: float) -> dict[str, Any]:
     """
     import numpy as np
 
+    from gaitsim.app import sweep
     from gaitsim.gaits import cyclic
 
     p, state = record["params"], record.get("state") or {}
     if not state.get("x"):
         return {"active_groups": "", "worst_group": "", "worst_margin": None, "d_at_bound": None}
-    problem = cyclic.problem_for(
-        p["arms"], speed=p["speed"], k=p.get("k", 0.0), mu=p.get("mu", 0.7),
-        arm_limit_deg=p.get("arm_limit_deg", 60.0), d_max=d_max,
-    )  # fmt: skip
+    problem = sweep.cyclic_problem({**p, "d_max": d_max})
     x = np.asarray(state["x"], float)
     worst = cyclic.evaluate(problem, x).worst()
     d = float(x[problem.layout.names.index("d")])

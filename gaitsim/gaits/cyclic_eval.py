@@ -506,14 +506,20 @@ def motion(
     return ds, ss, impact, info
 
 
+def _dense_swing(info: dict, t: np.ndarray) -> tuple:
+    """The swing ankle's and foot angle's (pos, vel, acc) at single-support times ``t``."""
+    geo = ks.Geometry.kaddar9()
+    T_ss = info["T"] - info["T_ds"]
+    chain, rates, accs, hip = _ss_locomotion(geo, info["ss_start"], info["end"], t, T_ss)
+    ankle = ks.swing_ankle(geo, hip, *((chain[c], rates[c], accs[c]) for c in ("a4", "a5")))
+    return ankle, (chain["phi2"], rates["phi2"], accs["phi2"])
+
+
 def _dense_swing_heights(info: dict) -> np.ndarray:
     """Swing heel and toe heights (M, 2) on a grid ten times denser than the nodes (cheap)."""
     geo = ks.Geometry.kaddar9()
-    T_ss = info["T"] - info["T_ds"]
-    t = np.linspace(0.0, T_ss, 20 * info["n_ss"] + 1)
-    chain, rates, accs, hip = _ss_locomotion(geo, info["ss_start"], info["end"], t, T_ss)
-    ankle = ks.swing_ankle(geo, hip, *((chain[c], rates[c], accs[c]) for c in ("a4", "a5")))
-    phi2 = (chain["phi2"], rates["phi2"], accs["phi2"])
+    t = np.linspace(0.0, info["T"] - info["T_ds"], 20 * info["n_ss"] + 1)
+    ankle, phi2 = _dense_swing(info, t)
     return np.column_stack(
         [ks.point_motion(ankle, phi2, point)[0][:, 1] for point in (geo.heel, geo.toe)]
     )
@@ -521,15 +527,11 @@ def _dense_swing_heights(info: dict) -> np.ndarray:
 
 def _landing_envelope(problem: StepProblem, info: dict) -> np.ndarray:
     """``landing_decel``'s rows: (a_max (T - t))^2 - |v_heel|^2 over the last tenth, / 0.01."""
-    geo = ks.Geometry.kaddar9()
     T_ss = info["T"] - info["T_ds"]
     s = np.linspace(0.0, 1.0, 20 * problem.n_ss + 1)
-    t = T_ss * s
-    chain, rates, accs, hip = _ss_locomotion(geo, info["ss_start"], info["end"], t, T_ss)
-    ankle = ks.swing_ankle(geo, hip, *((chain[c], rates[c], accs[c]) for c in ("a4", "a5")))
-    phi2 = (chain["phi2"], rates["phi2"], accs["phi2"])
+    ankle, phi2 = _dense_swing(info, T_ss * s)
     tail = landing_rows(s.size)
-    vel = ks.point_motion(ankle, phi2, geo.heel)[1][tail]
+    vel = ks.point_motion(ankle, phi2, ks.Geometry.kaddar9().heel)[1][tail]
     reach = problem.landing_decel * T_ss * (1.0 - s[tail])
     return (reach**2 - (vel**2).sum(1)) / 0.01
 

@@ -629,8 +629,9 @@ def _evaluate(key: _Key, prm, x):
     heights_ds = xp.stack([s[0][:, 1] for s in hd], 1)
     g["ds_clearance"] = xp.concatenate([heights_ds[1:-1].ravel(), heights_ds[-1, 1:]]) / 0.01
     n_dense = 20 * key.n_ss + 1
+    swing = _dense_swing(geo, info, n_dense) if key.dense or key.landing else None
     if key.dense:
-        ankle, phi2 = _dense_swing(geo, info, n_dense)
+        ankle, phi2 = swing
         heights = xp.stack(
             [ankle[0][:, 1] + _term(*phi2, pt)[0][:, 1] for pt in (geo.heel, geo.toe)], 1
         )
@@ -645,7 +646,7 @@ def _evaluate(key: _Key, prm, x):
     ((_, _, acc_heel),) = _sites(st, prm, ss[0][-1:], ss[1][-1:], ss[2][-1:], ("right_heel",))
     g["heel_landing"] = acc_heel[:, 1] / 10.0
     if key.landing:  # the swing heel's approach envelope over the last tenth (`StepProblem`)
-        ankle, phi2 = _dense_swing(geo, info, n_dense)
+        ankle, phi2 = swing
         heel_v = ankle[1] + _term(*phi2, geo.heel)[1]
         rows = landing_rows(n_dense)
         s_rows = np.linspace(0.0, 1.0, n_dense)[rows]
