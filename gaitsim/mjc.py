@@ -21,6 +21,8 @@ __all__ = [
     "com_vel",
     "crb",
     "factor_m",
+    "fwd_position",
+    "fwd_velocity",
     "get_state",
     "inverse_fd",
     "inverse_skip",
@@ -48,6 +50,8 @@ com_pos = types.ExternalFunction("mj_comPos", _MD)
 crb = types.ExternalFunction("mj_crb", _MD)
 factor_m = types.ExternalFunction("mj_factorM", _MD)
 com_vel = types.ExternalFunction("mj_comVel", _MD)
+fwd_position = types.ExternalFunction("mj_fwdPosition", _MD)
+fwd_velocity = types.ExternalFunction("mj_fwdVelocity", _MD)
 passive = types.ExternalFunction("mj_passive", _MD)
 step1 = types.ExternalFunction("mj_step1", _MD)
 step2 = types.ExternalFunction("mj_step2", _MD)

@@ -10,10 +10,11 @@ an MjData holding the copy's state, so a copy's run does not depend on the other
 The ``ideal`` reset writes the target velocity (`replay.reset.ideal_reset`); its impulses and
 work are solved after the run (`replay.reset.solve_reset`), off the stepping loop.
 
-A single replay under the compiled point-foot controller hands the passes no event test can act
-on (`Engine.quiet_window`) to one compiled loop (`replay.quiet.QuietStepping`): the same
-arithmetic in the same order, so the run is the same bit for bit (`COMPILED_PASSES` = False
-takes every pass in Python, for the tests that compare).
+A single replay under the compiled point-foot controller or the closed-form soft-contact
+whole-body controller hands the passes no event test can act on (`Engine.quiet_window`) to one
+compiled loop (`replay.quiet.QuietStepping`): the same arithmetic in the same order, so the run
+is the same bit for bit (`COMPILED_PASSES` = False takes every pass in Python, for the tests
+that compare).
 """
 
 from __future__ import annotations
@@ -240,10 +241,10 @@ class Engine:
     def quiet_window(self, i: int, kk: int, st: StepInfo) -> tuple[np.ndarray, ...]:
         """Where copy ``i``'s passes in step ``kk`` are quiet (`replay.quiet`).
 
-        A quiet pass is one no test of `_pushes` or `_events` can act on, in a step without a
-        passive impact. Returns ``window`` (the step's start time, the time into the step from which
-        a test may fire, the fall height, the torque bound of `_control`), and the contact sites
-        whose touchdown test may fire once at or below the floor (a necessary condition of
+        A quiet pass is one no test of `_pushes` or `_events` can act on. Returns ``window``
+        (the step's start time, the time into the step from which a test may fire, the fall
+        height, the torque bound of `_control`), and the contact sites whose touchdown or
+        passive-impact test may fire once at or below the floor (a necessary condition of
         `replay.steps.touches`) with the time into the step after which it is made.
         """
         stop = st.duration * (1 + _LATE_FRACTION)  # the late test
@@ -251,11 +252,17 @@ class Engine:
             stop = min(stop, st.duration - 0.5 * self.dt)  # the step ends on time
         if not self.pushed[i] and self.k[i] == self.push_step[i]:
             stop = min(stop, self.push_phase[i] * st.duration)
+        watch, after = [], []
+        imp = st.impact
+        if imp is not None and not self.impacted[i]:  # the impact test and the missed one
+            stop = min(stop, imp.t + _LATE_FRACTION * st.duration)
+            watch.append(self.sid[imp.landing])
+            after.append(_TOUCHDOWN_FRACTION * imp.t)
+        if st.landing is not None:
+            watch.append(self.sid[st.landing])
+            after.append(_TOUCHDOWN_FRACTION * st.duration)
         window = np.array([self.start[i], stop, self.fall_height, _CTRL_ABSURD])
-        if st.landing is None:
-            return window, np.zeros(0, np.intp), np.zeros(0)
-        watch = np.array([self.sid[st.landing]], np.intp)
-        return window, watch, np.array([_TOUCHDOWN_FRACTION * st.duration])
+        return window, np.array(watch, np.intp), np.array(after, float)
 
     def diverged_at(self, i: int, names: list[str]) -> None:
         """Ends copy ``i``'s run after a step that raised MuJoCo warnings ``names``."""

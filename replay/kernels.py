@@ -21,6 +21,8 @@ __all__ = [
     "QUIET_DIVERGED",
     "QUIET_EVENT",
     "QUIET_FULL",
+    "pass_closes",
+    "pass_opens",
     "quiet_steps",
     "reference_rows",
     "single_support_torques",
@@ -210,6 +212,59 @@ QUIET_EVENT, QUIET_DIVERGED, QUIET_FULL = 0, 1, 2
 
 
 @numba.njit(cache=True)
+def pass_opens(m, d, sig, state, size, window, site_xpos, hip, watch, watch_after, tau):
+    """The start of a quiet pass; True where an event test could act on it.
+
+    The sample's state goes into ``state[size]`` (``mj_getState``), its time into the step
+    into ``tau[0]``; the tests are `quiet_steps`'.
+    """
+    mjc.get_state(m, d, state.ctypes.data + 8 * state.shape[1] * size, sig)
+    tau[0] = state[size, 0] - window[0]
+    if tau[0] >= window[1] or site_xpos[0, hip, 2] < window[2]:
+        return True
+    for j in range(watch.size):
+        if tau[0] > watch_after[j] and site_xpos[0, watch[j], 2] <= 0.0:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
+def pass_closes(
+    m, d, warn, warn_out, data_ctrl, qvel, u, x, held, count, clipped, qref, ctrl_rec,
+    step_rec, step, size,
+):  # fmt: skip
+    """The end of a quiet pass; True after a step that diverged.
+
+    The torques ``u[0]`` are held, applied and recorded with the reference position
+    ``x[0, :nq]`` and the step, the counters advanced (see `quiet_steps`), then ``mj_step2``,
+    the warning test and ``mj_step1``.
+    """
+    nu, nq = data_ctrl.size, qref.shape[1]
+    for k in range(nu):
+        held[k] = u[0, k]
+        data_ctrl[k] = u[0, k]
+        ctrl_rec[size, k] = u[0, k]
+    for j in range(nq):
+        qref[size, j] = x[0, j]
+    step_rec[size] = step
+    count[0] += 1
+    count[1] += 1 if clipped else 0
+    count[2] += 1
+    count[3] = size + 1
+    mjc.step2(m, d)
+    bad = False
+    for w in range(warn.size):
+        warn_out[w] = warn[w]
+        bad = bad or warn[w] > 0
+    if not bad:
+        for j in range(qvel.shape[1]):
+            if not np.isfinite(qvel[0, j]):
+                bad = True
+    mjc.step1(m, d)
+    return bad
+
+
+@numba.njit(cache=True)
 def quiet_steps(
     ptrs, warn, warn_out, data_ctrl, mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com,
     site_xpos, qpos, qvel, table, ctrl_ref, t_rel, s_ref, row, phase, where, act, unact, chain,
@@ -234,21 +289,14 @@ def quiet_steps(
     ``qvel`` non-finite; the warnings in ``warn_out``) or `QUIET_FULL` (the record is full).
     """
     m, d, hip, sig = ptrs[0], ptrs[1], ptrs[2], np.int32(ptrs[3])
-    nstate = state.shape[1]
-    base = state.ctypes.data
     nq, nu = qpos.shape[1], data_ctrl.size
-    start, t_stop, fall, absurd = window[0], window[1], window[2], window[3]
+    absurd = window[3]
     while True:
         size = count[3]
         if size == state.shape[0]:
             return QUIET_FULL
-        mjc.get_state(m, d, base + 8 * nstate * size, sig)
-        tau[0] = state[size, 0] - start
-        if tau[0] >= t_stop or site_xpos[0, hip, 2] < fall:
+        if pass_opens(m, d, sig, state, size, window, site_xpos, hip, watch, watch_after, tau):
             return QUIET_EVENT
-        for j in range(watch.size):
-            if tau[0] > watch_after[j] and site_xpos[0, watch[j], 2] <= 0.0:
-                return QUIET_EVENT
         reference_rows(table, ctrl_ref, t_rel, s_ref, row, phase, qpos, tau, x, u)
         fresh = every == 1 or count[0] % every == 0
         clipped = False
@@ -268,26 +316,8 @@ def quiet_steps(
         else:
             for k in range(nu):
                 u[0, k] = held[k]
-        for k in range(nu):
-            held[k] = u[0, k]
-            data_ctrl[k] = u[0, k]
-            ctrl_rec[size, k] = u[0, k]
-        for j in range(nq):
-            qref[size, j] = x[0, j]
-        step_rec[size] = step
-        count[0] += 1
-        count[1] += 1 if clipped else 0
-        count[2] += 1
-        count[3] = size + 1
-        mjc.step2(m, d)
-        bad = False
-        for w in range(warn.size):
-            warn_out[w] = warn[w]
-            bad = bad or warn[w] > 0
-        if not bad:
-            for j in range(qvel.shape[1]):
-                if not np.isfinite(qvel[0, j]):
-                    bad = True
-        mjc.step1(m, d)
-        if bad:
+        if pass_closes(
+            m, d, warn, warn_out, data_ctrl, qvel, u, x, held, count, clipped, qref, ctrl_rec,
+            step_rec, step, size,
+        ):  # fmt: skip
             return QUIET_DIVERGED

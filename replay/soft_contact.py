@@ -28,9 +28,9 @@ from replay.controller import Gains, ctrl_bounds, default_gains, pd_feedback
 
 __all__ = ["SoftContactComputedTorque"]
 
-_TOL = 1e-9  # N or N*m: residual of the unactuated rows of qfrc_inverse
-_MAX_NEWTON = 30
-_FD_STEP = 1e-6  # m/s^2 or rad/s^2: finite-difference step of the unactuated accelerations
+TOL = 1e-9  # N or N*m: residual of the unactuated rows of qfrc_inverse
+MAX_NEWTON = 30
+FD_STEP = 1e-6  # m/s^2 or rad/s^2: finite-difference step of the unactuated accelerations
 
 
 class SoftContactComputedTorque:
@@ -42,7 +42,7 @@ class SoftContactComputedTorque:
         self.act = np.asarray(biped.actuated_dofs)
         self.unact = np.setdiff1d(np.arange(biped.nv), self.act)
         self.lo, self.hi = ctrl_bounds(biped)
-        self._bplus = np.linalg.pinv(np.asarray(biped.actuation_matrix))
+        self.bplus = np.linalg.pinv(np.asarray(biped.actuation_matrix))
         self.calls = 0
         self.clipped_steps = 0
         self.worst_residual = 0.0
@@ -66,15 +66,22 @@ class SoftContactComputedTorque:
         return self.realise(data, qacc_act, actuated=True)
 
     def realise(
-        self, data: mujoco.MjData, qacc: np.ndarray, *, actuated: bool = False
+        self,
+        data: mujoco.MjData,
+        qacc: np.ndarray,
+        *,
+        actuated: bool = False,
+        start: np.ndarray | None = None,
     ) -> np.ndarray:
         """The torques (nu,) that realise the actuated accelerations of ``qacc`` at ``data``.
 
         ``qacc`` is (nv,), or the actuated accelerations alone with ``actuated``; the
-        unactuated ones are solved for (see the module).
+        unactuated ones are solved for (see the module), by Newton's method from those of
+        ``start`` (nv,), or from rest.
         """
         act, un = self.act, self.unact
-        plan = np.zeros(self.biped.nv)  # Newton starts from rest: no state between calls
+        # Newton starts from rest (computed torque: no state between calls) or from a plan
+        plan = np.zeros(self.biped.nv) if start is None else np.array(start, float)
         plan[act] = qacc if actuated else qacc[act]
         # Newton's method with backtracking on |residual|: the residual is the gradient of a
         # strictly convex function of the unknowns (M is positive definite and the soft
@@ -84,10 +91,10 @@ class SoftContactComputedTorque:
         frc = np.empty(self.biped.nv)
         residual = soft_kernels.newton_unactuated(
             np.array([self.biped.model._address, data._address], np.intp), data.qacc,
-            data.qfrc_inverse, plan, un, _TOL, _MAX_NEWTON, _FD_STEP, frc,
+            data.qfrc_inverse, plan, un, TOL, MAX_NEWTON, FD_STEP, frc,
         )  # fmt: skip
         self.worst_residual = max(self.worst_residual, float(residual))
-        raw = self._bplus @ frc
+        raw = self.bplus @ frc
         ctrl = np.clip(raw, self.lo, self.hi)
         self.calls += 1
         self.clipped_steps += bool(np.any(ctrl != raw))

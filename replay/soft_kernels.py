@@ -18,8 +18,15 @@ import numba
 import numpy as np
 
 from gaitsim import mjc
+from replay import kernels
+from replay.kernels import _solve_small
 
-__all__ = ["inverse_jacobian", "newton_unactuated"]
+__all__ = [
+    "inverse_jacobian",
+    "newton_unactuated",
+    "quiet_whole_body_steps",
+    "whole_body_torques",
+]
 
 _VEL = 2  # mjSTAGE_VEL: the position and velocity stages are current
 _EPS = np.finfo(np.float64).eps
@@ -33,6 +40,22 @@ def _qfrc(m, d, qacc_d, qfrc_d, qacc, out) -> None:
     mjc.inverse_skip(m, d, _VEL, 1)
     for j in range(out.size):
         out[j] = qfrc_d[j]
+
+
+@numba.njit(cache=True)
+def _unactuated_columns(m, d, qacc_d, qfrc_d, qacc, base, un, step, probe, fp, cols) -> None:
+    """The Jacobian's columns in the unactuated directions by forward differences.
+
+    ``cols[c, i] = (qfrc_inverse_i(qacc + step e_un[c]) − base_i) / step``, ``base`` being
+    ``qfrc_inverse`` at ``qacc``.
+    """
+    for c in range(un.size):
+        for i in range(qacc.size):
+            probe[i] = qacc[i]
+        probe[un[c]] += step
+        _qfrc(m, d, qacc_d, qfrc_d, probe, fp)
+        for i in range(qacc.size):
+            cols[c, i] = (fp[i] - base[i]) / step
 
 
 @numba.njit(cache=True)
@@ -52,6 +75,7 @@ def newton_unactuated(ptrs, qacc_d, qfrc_d, qacc, un, tol, max_newton, fd_step, 
     frc_p = np.empty(nv)
     frc_t = np.empty(nv)
     jac = np.empty((k, k))
+    cols = np.empty((k, nv))
     res = np.empty(k)
     _qfrc(m, d, qacc_d, qfrc_d, qacc, frc)
     size = 0.0
@@ -61,13 +85,10 @@ def newton_unactuated(ptrs, qacc_d, qfrc_d, qacc, un, tol, max_newton, fd_step, 
     for _ in range(max_newton):
         if size < tol:
             break
+        _unactuated_columns(m, d, qacc_d, qfrc_d, qacc, frc, un, fd_step, probe, frc_p, cols)
         for j in range(k):
-            for i in range(nv):
-                probe[i] = qacc[i]
-            probe[un[j]] += fd_step
-            _qfrc(m, d, qacc_d, qfrc_d, probe, frc_p)
             for i in range(k):
-                jac[i, j] = (frc_p[un[i]] - res[i]) / fd_step
+                jac[i, j] = cols[j, un[i]]
         step = np.linalg.lstsq(jac, res, rcond=_EPS * k)[0]  # numpy's rcond=None
         alpha = 1.0
         while True:
@@ -106,3 +127,136 @@ def inverse_jacobian(ptrs, qacc_d, qfrc_d, qacc, eps, r0, jac_t):  # noqa: D417
     m, d = ptrs[0], ptrs[1]
     _qfrc(m, d, qacc_d, qfrc_d, qacc, r0)
     mjc.inverse_fd(m, d, eps, np.uint8(0), 0, 0, jac_t.ctypes.data, 0, 0, 0, 0)
+
+
+@numba.njit(cache=True)
+def whole_body_torques(  # noqa: D417
+    ptrs, qacc_d, qfrc_d, qpos, qvel, qr, vr, ar, kp, kd, weight, un, eps, tol, max_newton,
+    fd_step, bplus, lo, hi, plan, frc, out,
+):  # fmt: skip
+    """`replay.wbc.SoftWholeBody`'s controls where no actuator bound enters its programme.
+
+    The desired accelerations ``des = ar + kd (vr - qvel) + kp (qr - qpos)``; the residual
+    ``r0 = qfrc_inverse(des)`` and the unactuated rows of its Jacobian ``G_U`` (its columns in
+    the unactuated directions, forward differences of step ``eps``: ``G`` is symmetric, the
+    Hessian of MuJoCo's convex inverse-dynamics cost); the least step ``d`` in the metric
+    ``diag(weight)`` with ``r0_U + G_U d = 0`` in closed form,
+    ``d = -W⁻¹ G_Uᵀ (G_U W⁻¹ G_Uᵀ)⁻¹ r0_U``; then `newton_unactuated` from ``plan = des + d``
+    and the controls ``out = bplus @ frc`` clipped to ``lo``/``hi``. ``plan`` (nv,) and ``frc``
+    (nv,) receive the plan and ``qfrc_inverse`` at it.
+
+    Returns (largest unactuated residual, 1 if ``G_U W⁻¹ G_Uᵀ`` was singular (``d = 0``),
+    1 if a control was clipped).
+    """
+    m, d = ptrs[0], ptrs[1]
+    nv, k, nu = qvel.size, un.size, out.size
+    r0 = np.empty(nv)
+    probe = np.empty(nv)
+    fp = np.empty(nv)
+    col = np.empty((k, nv))  # col[c, i] = d qfrc_i / d qacc_un[c] = G_U[c, i]
+    hinv = np.empty(nv)
+    s = np.empty((k, k))
+    lam = np.empty(k)
+    for i in range(nv):
+        plan[i] = ar[i] + kd * (vr[i] - qvel[i]) + kp * (qr[i] - qpos[i])
+        hinv[i] = 1.0 / (weight[i] + 1e-9)  # strictly convex where a weight is zero
+    _qfrc(m, d, qacc_d, qfrc_d, plan, r0)
+    _unactuated_columns(m, d, qacc_d, qfrc_d, plan, r0, un, eps, probe, fp, col)
+    for a in range(k):
+        lam[a] = r0[un[a]]
+        for b in range(k):
+            acc = 0.0
+            for i in range(nv):
+                acc += col[a, i] * hinv[i] * col[b, i]
+            s[a, b] = acc
+    singular = 0
+    if _solve_small(s, lam):
+        for i in range(nv):
+            acc = 0.0
+            for a in range(k):
+                acc += col[a, i] * lam[a]
+            plan[i] -= hinv[i] * acc
+    else:
+        singular = 1
+    residual = newton_unactuated(
+        ptrs, qacc_d, qfrc_d, plan, un, tol, max_newton, fd_step, frc
+    )  # fmt: skip
+    clipped = 0
+    for r in range(nu):
+        acc = 0.0
+        for i in range(nv):
+            acc += bplus[r, i] * frc[i]
+        c = min(max(acc, lo[r]), hi[r]) if acc == acc else acc
+        clipped = 1 if c != acc else clipped
+        out[r] = c
+    return residual, singular, clipped
+
+
+@numba.njit(cache=True)
+def quiet_whole_body_steps(
+    ptrs, warn, warn_out, data_ctrl, site_xpos, qpos, qvel, s_qpos, s_qvel, s_qacc, s_qfrc,
+    table, ctrl_ref, t_rel, s_ref, row, phase, x_index, shift, reanchor, phase_t0, ref_t0,
+    duration, single, weight, un, eps, tol, max_newton, fd_step, bplus, lo, hi, kp, kd, window,
+    watch, watch_after, every, held, count, stats, state, qref, ctrl_rec, step_rec, held_rec,
+    step, x, u, tau, plan, frc, out,
+):  # fmt: skip
+    """`replay.kernels.quiet_steps` for `replay.wbc.SoftWholeBody` in its closed form.
+
+    Each pass is the engine's: the reference at the clock (`replay.kernels.reference_rows`), its
+    hip x moved by ``shift`` with ``reanchor``; the contact set the reference holds (the index
+    of its phase, by the phases' start times ``phase_t0``, into ``held_rec``; 0 for a
+    ``single`` phase); the controller
+    model's state staged in the scratch MjData ``ptrs[4]`` (``mj_fwdPosition``,
+    ``mj_fwdVelocity``, as `replay.control.ControlSet.data_at`; ``s_*`` are live views of its
+    fields) and `whole_body_torques` there. ``stats`` accumulates the controller's calls, its
+    singular programmes, its clipped calls and its largest residual. Returns as `quiet_steps`.
+    """
+    m, d, hip, sig, sd = ptrs[0], ptrs[1], ptrs[2], np.int32(ptrs[3]), ptrs[4]
+    nq, nu = qpos.shape[1], data_ctrl.size
+    absurd = window[3]
+    scratch = np.array([m, sd], np.intp)
+    while True:
+        size = count[3]
+        if size == state.shape[0]:
+            return kernels.QUIET_FULL
+        if kernels.pass_opens(
+            m, d, sig, state, size, window, site_xpos, hip, watch, watch_after, tau
+        ):  # fmt: skip
+            return kernels.QUIET_EVENT
+        kernels.reference_rows(table, ctrl_ref, t_rel, s_ref, row, phase, qpos, tau, x, u)
+        if reanchor:
+            x[0, x_index] += shift
+        if single:
+            held_rec[size] = 0
+        else:
+            held_rec[size] = np.searchsorted(phase_t0, ref_t0 + min(tau[0], duration), "right") - 1
+        fresh = every == 1 or count[0] % every == 0
+        clipped = False
+        if fresh:
+            for j in range(nq):
+                s_qpos[j] = qpos[0, j]
+                s_qvel[j] = qvel[0, j]
+            mjc.fwd_position(m, sd)
+            mjc.fwd_velocity(m, sd)
+            residual, singular, clip = whole_body_torques(
+                scratch, s_qacc, s_qfrc, s_qpos, s_qvel, x[0, :nq], x[0, nq : 2 * nq],
+                x[0, 2 * nq :], kp, kd, weight, un, eps, tol, max_newton, fd_step, bplus, lo, hi,
+                plan, frc, out,
+            )  # fmt: skip
+            stats[0] += 1.0
+            stats[1] += singular
+            stats[2] += clip
+            stats[3] = max(stats[3], residual)
+            for k in range(nu):
+                if not abs(out[k]) <= absurd:
+                    return kernels.QUIET_EVENT
+                u[0, k] = out[k]
+            clipped = clip == 1
+        else:
+            for k in range(nu):
+                u[0, k] = held[k]
+        if kernels.pass_closes(
+            m, d, warn, warn_out, data_ctrl, qvel, u, x, held, count, clipped, qref, ctrl_rec,
+            step_rec, step, size,
+        ):  # fmt: skip
+            return kernels.QUIET_DIVERGED

@@ -34,7 +34,7 @@ import numpy as np
 
 from gaitsim import dynamics
 from gaitsim.models import Biped
-from replay import soft_kernels
+from replay import soft_contact, soft_kernels
 from replay.controller import Gains, ctrl_bounds
 
 __all__ = ["WbcWeights", "WholeBodyQP", "default_task_gains", "default_weights"]
@@ -302,7 +302,17 @@ class SoftWholeBody(_WholeBody):
     linearised at q̈des (``G = ∂qfrc_inverse/∂q̈`` by finite differences in MuJoCo) gives the
     actuated accelerations, which trade joint tracking against floating-base tracking (hip x, z,
     trunk pitch); `replay.soft_contact.SoftContactComputedTorque` then solves the unactuated
-    rows exactly for them, so that the simulation realises the plan.
+    rows exactly for them by Newton's method from the plan, so that the simulation realises it.
+
+    Without actuator bounds (every bundled model: ``ctrllimited="false"``) and without the held
+    points' term (``hold`` = 0, the default) the programme is an equality-constrained least
+    squares with a closed form, ``d = −W⁻¹ G_Uᵀ (G_U W⁻¹ G_Uᵀ)⁻¹ r0_U``, and the whole control
+    law is one compiled call (`replay.soft_kernels.whole_body_torques`, `closed_form`). Its
+    ``G_U`` needs only the Jacobian's columns in the unactuated directions: ``G`` is symmetric,
+    the Hessian of MuJoCo's convex inverse-dynamics cost (3 forward differences for kaddar9
+    instead of ``mjd_inverseFD``'s 11). Otherwise DAQP solves it over ``mjd_inverseFD``'s
+    Jacobian. The two agree to 1e-7 (tested); the single replay then takes its quiet passes
+    in one compiled loop (`replay.quiet`).
     """
 
     def __init__(
@@ -314,13 +324,17 @@ class SoftWholeBody(_WholeBody):
         from replay.soft_contact import SoftContactComputedTorque
 
         super().__init__(biped, gains, weights)
-        self._exact = SoftContactComputedTorque(biped, self.gains)
+        self.exact = SoftContactComputedTorque(biped, self.gains)
         # what does not change between calls: the weights, the bounds' rows, the senses
         self._h0 = np.diag(self.tracking_weight + 1e-9)  # strictly convex where a weight is zero
         self._limited = np.isfinite(self.lo) | np.isfinite(self.hi)
         lim = self._limited
         self._hi_lim = np.where(np.isfinite(self.hi), self.hi, _FREE)[lim]
         self._lo_lim = np.where(np.isfinite(self.lo), self.lo, -_FREE)[lim]
+        # without actuator bounds and the held points' term, the programme has a closed form
+        self.closed_form = not lim.any() and self.weights.hold == 0
+        self.g_step = _G_STEP
+        self.buffers = (np.empty(biped.nv), np.empty(biped.nv), np.empty(biped.nu))
         self._sense = np.concatenate(
             [np.full(self.unact.size, _EQUALITY), np.zeros(int(lim.sum()))]
         ).astype(c_int)
@@ -328,7 +342,7 @@ class SoftWholeBody(_WholeBody):
     @property
     def clipped_steps(self) -> int:
         """Controller calls whose controls were clipped to ``ctrlrange``."""
-        return self._exact.clipped_steps
+        return self.exact.clipped_steps
 
     def __call__(
         self,
@@ -340,6 +354,8 @@ class SoftWholeBody(_WholeBody):
     ) -> np.ndarray:
         """Returns the actuator controls (nu,) at the state in ``data`` (position, velocity)."""
         w, nv = self.weights, self.biped.nv
+        if self.closed_form:
+            return self._fast(data, qpos_ref, qvel_ref, qacc_ref)
         des = self._desired(data, qpos_ref, qvel_ref, qacc_ref)
         # r0 = qfrc_inverse(des) and G = its forward differences, in MuJoCo (mjd_inverseFD)
         r0, g_t = np.empty(nv), np.empty((nv, nv))
@@ -374,5 +390,22 @@ class SoftWholeBody(_WholeBody):
             d = np.zeros(nv)
         plan = des + np.asarray(d)
         self.calls += 1
-        # the exact soft-contact solve for the planned actuated accelerations
-        return self._exact.realise(data, plan)
+        # the exact soft-contact solve for the planned actuated accelerations, from the plan
+        return self.exact.realise(data, plan, start=plan)
+
+    def _fast(self, data, qpos_ref, qvel_ref, qacc_ref) -> np.ndarray:
+        """`__call__` in one compiled call (`replay.soft_kernels.whole_body_torques`)."""
+        ex, g = self.exact, self.gains
+        residual, singular, clipped = soft_kernels.whole_body_torques(
+            np.array([self.biped.model._address, data._address], np.intp), data.qacc,
+            data.qfrc_inverse, data.qpos, data.qvel, qpos_ref, qvel_ref, qacc_ref,
+            float(g.kp), float(g.kd), self.tracking_weight, self.unact, _G_STEP,
+            soft_contact.TOL, soft_contact.MAX_NEWTON, soft_contact.FD_STEP, ex.bplus, ex.lo,
+            ex.hi, *self.buffers,
+        )  # fmt: skip
+        self.calls += 1
+        self.infeasible_steps += singular
+        ex.calls += 1
+        ex.clipped_steps += clipped
+        ex.worst_residual = max(ex.worst_residual, float(residual))
+        return self.buffers[2].copy()

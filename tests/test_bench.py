@@ -24,5 +24,5 @@ def test_bench_only_names_its_sections(capsys):
     assert bench_replay.parse_only("replay, batch,validate") == ["replay", "batch", "validate"]
     assert cli.main(["bench", "--only", "replay,render", "--json"]) == 2
     err = capsys.readouterr().err
-    assert "--only must name sections of ['replay', 'batch', 'validate']" in err
+    assert "--only must name sections of ['replay', 'batch', 'wbc', 'validate']" in err
     assert err.count("\n") == 1

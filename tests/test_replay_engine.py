@@ -236,3 +236,35 @@ def test_the_logged_inputs_replayed_open_loop_give_every_sample_bit_for_bit(ball
     for rows, copy in zip(seen, out.copies, strict=True):
         assert np.array_equal(np.array(rows), copy.qpos)
     assert not out.copies[3].survived and out.copies[0].survived
+
+
+_WBC_RUNS = {
+    "nominal": {},
+    "pushed": {"perturbation": Perturbation(push_impulse=4.0, push_step=0, push_phase=0.5)},
+    "decimated": {"control_every": 2},
+    "fixed reference": {"reanchor": False},
+}
+
+
+@pytest.mark.parametrize("name", list(_WBC_RUNS))
+def test_compiled_whole_body_passes_are_the_python_passes_bit_for_bit(
+    committed_optimum, monkeypatch, name
+):
+    """Under ``wbc-soft`` on a footed gait (double support, passive toe impact, single
+    support, touchdown) the compiled quiet passes give the run of the Python passes."""
+    from replay import engine
+
+    traj = committed_optimum("active", 0.6)
+    runs = []
+    for compiled in (True, False):
+        monkeypatch.setattr(engine, "COMPILED_PASSES", compiled)
+        runs.append(replay.replay(traj, steps=2, controller="wbc-soft", **_WBC_RUNS[name]))
+    fast, slow = runs
+    for field in ("t", "qpos", "qvel", "qpos_ref", "ctrl", "step", "com"):
+        assert np.array_equal(getattr(fast, field), getattr(slow, field)), field
+    assert fast.t.size > 1000 and fast.steps_completed == slow.steps_completed
+    assert (fast.fell, fast.failure) == (slow.fell, slow.failure)
+    assert _check_rows(fast.checks) == _check_rows(slow.checks)
+    assert [r.mode for r in fast.resets] == [r.mode for r in slow.resets]
+    after = [[r.qvel_after.tolist() for r in run.resets] for run in runs]
+    assert after[0] == after[1] and len(after[0]) >= 2  # the toe impact and the touchdown

@@ -83,3 +83,12 @@ def test_reverdict_redoes_the_verdicts_and_keeps_the_optima(tmp_path):
         assert after["result"][f"{pre}_cause"] == before["result"][f"{pre}_cause"]
     (row,) = list(csv.DictReader(out.open()))
     assert row["replay_failure"] != "stale"
+    # one controller's verdicts only: the others' fields are left as stored
+    stale = json.loads(path.read_text())
+    stale["result"]["replay_failure"] = "stale"
+    stale["result"]["replay_wbcs_failure"] = "stale"
+    path.write_text(json.dumps(stale))
+    assert cli.main(["sweep", "reverdict", str(out), "--controller", "wbc-soft"]) == 0
+    again = json.loads(path.read_text())["result"]
+    assert again["replay_failure"] == "stale"
+    assert again["replay_wbcs_failure"] == before["result"]["replay_wbcs_failure"]

@@ -156,3 +156,45 @@ def test_the_whole_body_controllers_run_in_the_replay_engine(controller):
     assert res.t.size > 10 and np.all(np.isfinite(res.ctrl))
     lo, hi = ctrl_bounds(models.load_model(gait.model, **gait.variant))
     assert np.all(res.ctrl >= lo) and np.all(res.ctrl <= hi)
+
+
+@pytest.mark.parametrize(("name", "variant", "held"), CASES[1:], ids=lambda c: str(c))
+@pytest.mark.parametrize("seed", [0, 5])
+def test_the_closed_form_is_the_programme_solved_by_daqp(name, variant, held, seed):
+    """Without actuator bounds the soft whole-body programme is an equality-constrained least
+    squares: its closed form (compiled, the Jacobian's unactuated rows from its columns by
+    symmetry) gives DAQP's solution over MuJoCo's full forward-difference Jacobian."""
+    from replay.wbc import SoftWholeBody
+
+    biped = models.load_model(name, **variant)
+    data, qr, vr, ar = _state(biped, seed)
+    data.qpos[biped.joint_index("rootz")] -= 0.002  # loaded soft contacts
+    mujoco.mj_forward(biped.model, data)
+    fast = SoftWholeBody(biped)
+    slow = SoftWholeBody(biped)
+    assert fast.closed_form
+    slow.closed_form = False  # the general path: mjd_inverseFD and DAQP
+    a, b = fast(data, qr, vr, ar, held), slow(data, qr, vr, ar, held)
+    assert np.allclose(a, b, rtol=1e-7, atol=1e-6)
+    assert fast.exact.worst_residual < 1e-9 and slow.exact.worst_residual < 1e-9
+    # the realised controls leave the unactuated rows of MuJoCo's inverse dynamics at zero
+    d = mujoco.MjData(biped.model)
+    d.qpos[:], d.qvel[:], d.ctrl[:] = data.qpos, data.qvel, a
+    mujoco.mj_forward(biped.model, d)
+    mujoco.mj_inverse(biped.model, d)
+    assert np.max(np.abs(d.qfrc_inverse[fast.unact])) < 1e-6
+
+
+def test_the_inverse_dynamics_jacobian_is_symmetric():
+    """MuJoCo's soft-contact inverse dynamics is the gradient of a convex cost: its Jacobian in
+    the accelerations (forward differences) is symmetric, so its unactuated rows are its
+    columns in the unactuated directions, as the closed form reads them."""
+    biped = models.load_model("kaddar9", arms="bound")
+    data, *_ = _state(biped, 2)
+    data.qpos[biped.joint_index("rootz")] -= 0.002
+    mujoco.mj_forward(biped.model, data)
+    assert data.ncon >= 2
+    jac_t = np.zeros((biped.nv, biped.nv))
+    mujoco.mjd_inverseFD(biped.model, data, 1e-3, 0, None, None, jac_t, None, None, None, None)
+    scale = np.max(np.abs(jac_t))
+    assert np.max(np.abs(jac_t - jac_t.T)) < 1e-9 * scale

@@ -10,9 +10,15 @@
   stepping of the same copies from the same initial states given what the replay gave them
   (``log_inputs``: the same steps of the same copies with their own torques, and the states
   the replay wrote at pushes and resets, open loop), on the machine's cores: ``batch_ratio`` =
-  raw wall time / replay wall time. (It used to apply copy 0's torques to every copy without
-  the resets: the copies then left the gait and fell through the floor into contact-free steps
-  ~2-3 times cheaper than the replay's.)
+  raw wall time / replay wall time. The inputs come from a logged run of their own; the timed
+  replays keep no log (its copies cost 0-0.4 s of ~5 s). (It used to apply copy 0's torques
+  to every copy without the resets: the copies then left the gait and fell through the floor
+  into contact-free steps ~2-3 times cheaper than the replay's.)
+* ``wbc``: the whole-body controllers' replay of a footed gait (the committed kaddar9
+  active-arm optimum at 1.0 m/s, rebuilt from its optimisation variables, `_WBC_GAIT_X`)
+  against raw open-loop ``mj_step`` as for ``replay``: ``wbc_soft_ratio`` under ``wbc-soft``
+  (the default on flat feet; 10 steps) and ``wbc_ratio`` under the rigid-contact QP ``wbc``
+  (2 steps).
 * ``validate``: `gaitsim.app.pipelines.validate` of the demo gait for 10 steps with its
   ``.rrd`` and video (``validate_seconds``), and the frames per second of its video
   (``render_fps``: frames over the rendering and encoding time; validate starts the render
@@ -30,6 +36,7 @@ import statistics
 import tempfile
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +48,19 @@ from gaitsim.errors import GaitsimError
 
 __all__ = ["SECTIONS", "run"]
 
-SECTIONS = ("replay", "batch", "validate")
+SECTIONS = ("replay", "batch", "wbc", "validate")
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+#: the optimisation variables of the committed kaddar9 active-arm optimum at 1.0 m/s (8 starts;
+#: ``results/kaddar9_cyclic_speed.csv.points/9e780e28d92adcca736c.json``)
+_WBC_GAIT_X = (
+    0.21002861216195828, -0.23763174222913827, -0.31708870968759084, -0.013903770215437457,
+    -0.9281905746913254, -0.9280532570976606, 7.433079074179244, 6.702961675227902,
+    -1.3602437943863535, 4.627242501741565, -2.4261868017991324, 3.971363476752219,
+    3.9751521849226448, -0.6949024575921156, 0.262055857077393, 0.21205585707543353,
+    0.07893697656189777, -0.9990753060411429, -0.9990546231138746, 13.24880094956755,
+    2.3638472929076126, 0.5945320449174444, 0.2361286988732096, -3.893258707381235,
+    -3.893089976177598, 0.49626148046182456, 0.13370498510010975,
+)  # fmt: skip
 
 
 def _demo_gait():
@@ -100,6 +118,41 @@ def replay_figures(trajectory, repeats: int) -> dict[str, Any]:
     }
 
 
+def _wbc_gait():
+    from gaitsim.gaits import cyclic
+
+    problem = cyclic.problem_for("active", speed=1.0, k=0.0)
+    return cyclic.optimize(problem, np.array(_WBC_GAIT_X), maxiter=0).trajectory(refine=10)
+
+
+def wbc_figures(repeats: int) -> dict[str, Any]:
+    """The whole-body controllers' stepping against raw open-loop stepping (see the module)."""
+    import replay
+    from replay import sim
+
+    gait = _wbc_gait()
+    out: dict[str, Any] = {}
+    for key, controller, steps in (("wbc_soft", "wbc-soft", 10), ("wbc", "wbc", 2)):
+        options = replay.ReplayOptions(steps=steps, controller=controller)
+        sim.simulate(gait, replace(options, steps=1))  # compiles the kernels (cached on disk)
+        walls, raws, run = [], [], None
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            run = sim.simulate(gait, options).run
+            walls.append(time.perf_counter() - t0)
+            raws.append(_raw_open_loop(gait, run.record.trimmed("ctrl")))
+        step_s, raw_s = statistics.median(walls), statistics.median(raws)
+        out.update({
+            f"{key}_ratio": raw_s / step_s,
+            f"{key}_stepping_s": step_s,
+            f"{key}_raw_open_loop_s": raw_s,
+            f"{key}_samples": int(run.record.size),
+            f"{key}_steps_completed": int(run.steps_completed),
+        })  # fmt: skip
+    out["goal_wbc_ratio"] = 0.2
+    return out
+
+
 def batch_figures(trajectory, repeats: int, copies: int = 512) -> dict[str, Any]:
     """512 noisy copies in `replay.batch` against raw batched stepping (see the module)."""
     from replay import sim
@@ -115,12 +168,16 @@ def batch_figures(trajectory, repeats: int, copies: int = 512) -> dict[str, Any]
     for i, p in enumerate(perts):
         sim.initial_state(trajectory, biped, d, p)
         mujoco.mj_getState(m, d, states[i], _STATE)
-    walls, raws, steps = [], [], 0
+    walls, raws = [], []
+    # what the replay gave the copies (a run of its own: the log's copies are not the product's)
+    logged = replay_batch(trajectory, perts, steps=2, record=[0], nthread=threads, log_inputs=True)
+    steps = logged.sim_steps
+    (log,) = logged.inputs  # one batch of 512
     for _ in range(repeats):
-        out = replay_batch(trajectory, perts, steps=2, record=[0], nthread=threads, log_inputs=True)
+        out = replay_batch(trajectory, perts, steps=2, record=[0], nthread=threads)
         walls.append(out.wall_time)
-        steps = out.sim_steps
-        (log,) = out.inputs  # one batch of 512
+        if out.sim_steps != steps:  # pragma: no cover - the replay is deterministic
+            raise GaitsimError("the batch replay did not repeat its steps")
         raw = mujoco.batch.Batch(m, nsim=copies, nthread=threads, persistent=True)
         raw.state[:] = states
         bound = raw.bind("ctrl")
@@ -195,6 +252,8 @@ def run(only: Sequence[str], *, quick: bool = False, repeats: int = 3) -> dict[s
         out.update(replay_figures(gait.trajectory, reps))
     if "batch" in only:
         out.update(batch_figures(gait.trajectory, reps))
+    if "wbc" in only:
+        out.update(wbc_figures(reps))
     if "validate" in only:
         out.update(validate_figures(gait.trajectory))
     return out

@@ -101,7 +101,9 @@ def _cmd_reverdict(args: argparse.Namespace, out: IO[str]) -> int:
     from gaitsim.app import progress, reverdict
 
     with progress.working(f"redoing the checks and verdicts of {args.sweep}"):
-        rows = reverdict.reverdict_sweep(args.sweep, workers=args.workers or 1)
+        rows = reverdict.reverdict_sweep(
+            args.sweep, workers=args.workers or 1, controllers=args.controller
+        )
     held = sum(1 for r in rows if r.get("replay_passed"))
     progress.verdict(
         out, f"rewrote {args.sweep}: {len(rows)} points, {held} hold every check (computed torque)"
@@ -117,6 +119,14 @@ def add_sweep(ssub: argparse._SubParsersAction) -> None:
     )
     r.add_argument("sweep", help="the sweep's CSV (its points in CSV.points/)")
     limited_option(r, "--workers", "workers", None, "parallel processes (default: 1)")
+    from replay.sim import CONTROLLERS
+
+    r.add_argument(
+        "--controller",
+        action="append",
+        choices=[c for c in CONTROLLERS if c != "auto"],
+        help="redo only this controller's verdicts, repeatable (default: all four)",
+    )
     r.set_defaults(func=_cmd_reverdict)
     p = ssub.add_parser(
         "top-speed",

@@ -11,7 +11,9 @@ optimiser alone: what the current code says of the same optima, at a fraction of
 from __future__ import annotations
 
 import concurrent.futures
+import functools
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +22,14 @@ from gaitsim.errors import ModelError
 __all__ = ["reverdict_point", "reverdict_sweep"]
 
 
-def reverdict_point(record: dict[str, Any]) -> dict[str, Any]:
-    """A stored cyclic point's record with its fine-grid check and replay verdicts redone."""
+def reverdict_point(
+    record: dict[str, Any], controllers: Sequence[str] | None = None
+) -> dict[str, Any]:
+    """A stored cyclic point's record with its fine-grid check and replay verdicts redone.
+
+    ``controllers``: only those controllers' verdicts (`gaitsim.app.sweep.VERDICT_PREFIXES`);
+    None: all.
+    """
     import numpy as np
 
     from gaitsim.app import sweep
@@ -35,20 +43,25 @@ def reverdict_point(record: dict[str, Any]) -> dict[str, Any]:
     traj = gait.trajectory(refine=int(p.get("refine", 10)))
     row = dict(record["result"])
     row["fine_check_passed"] = bool(traj.provenance.solver["fine_check"]["passed"])
-    row.update(sweep.cyclic_verdicts(traj, int(p.get("replay_steps", 10))))
+    row.update(sweep.cyclic_verdicts(traj, int(p.get("replay_steps", 10)), controllers))
     return {**record, "result": row}
 
 
-def _redo(path: str) -> str:
+def _redo(path: str, controllers: Sequence[str] | None = None) -> str:
     from gaitsim.app import sweep
 
     rec = json.loads(Path(path).read_text())
-    sweep.write_point(Path(path).parent, reverdict_point(rec))
+    sweep.write_point(Path(path).parent, reverdict_point(rec, controllers))
     return path
 
 
-def reverdict_sweep(out: str | Path, *, workers: int = 1) -> list[dict[str, Any]]:
-    """Redoes every stored point of the cyclic sweep ``out``; returns the rebuilt rows."""
+def reverdict_sweep(
+    out: str | Path, *, workers: int = 1, controllers: Sequence[str] | None = None
+) -> list[dict[str, Any]]:
+    """Redoes every stored point of the cyclic sweep ``out``; returns the rebuilt rows.
+
+    ``controllers``: only those controllers' verdicts (None: all four).
+    """
     from gaitsim.app import sweep
 
     out = Path(out)
@@ -63,12 +76,13 @@ def reverdict_sweep(out: str | Path, *, workers: int = 1) -> list[dict[str, Any]
         sweep.point_key({"generator": "cyclic", **p}) for chain in plan["chains"] for p in chain
     ]
     paths = [str(store / f"{k}.json") for k in keys if (store / f"{k}.json").exists()]
+    redo = functools.partial(_redo, controllers=controllers)
     if workers <= 1:
         for p in paths:
-            _redo(p)
+            redo(p)
     else:
         with concurrent.futures.ProcessPoolExecutor(workers) as pool:
-            list(pool.map(_redo, paths))
+            list(pool.map(redo, paths))
     return sweep.run_sweep(
         "cyclic", plan["chains"], out=out, executor="serial", resume=True, progress=False
     )

@@ -261,22 +261,31 @@ def _cyclic_point(
     return row, {"arms": arms, "x": np.asarray(gait.x, float).tolist()}
 
 
-def cyclic_verdicts(traj: Any, steps: int) -> dict[str, Any]:
+#: the sweep-row prefix of each controller's replay verdict
+VERDICT_PREFIXES = {
+    "computed-torque": "replay",
+    "feedforward": "replay_ff",
+    "wbc": "replay_wbc",
+    "wbc-soft": "replay_wbcs",
+}
+
+
+def cyclic_verdicts(
+    traj: Any, steps: int, controllers: Sequence[str] | None = None
+) -> dict[str, Any]:
     """The replay verdicts of a cyclic optimum under the four controllers (sweep-row fields).
 
-    ``replay_*``: computed torque; ``replay_ff_*``: the reference torques plus PD;
-    ``replay_wbc_*``: the rigid-contact whole-body QP; ``replay_wbcs_*``: the soft-contact
-    whole-body controller, the default (``"auto"``) on kaddar9's flat feet.
+    ``replay_*``: computed torque; ``replay_ff_*``: the reference torques plus PD
+    (`replay.feedforward`); ``replay_wbc_*``: the rigid-contact whole-body QP
+    (`replay.wbc.WholeBodyQP`); ``replay_wbcs_*``: the soft-contact whole-body controller
+    (`replay.wbc.SoftWholeBody`), the default (``"auto"``) on kaddar9's flat feet.
+    ``controllers`` names a subset (`VERDICT_PREFIXES`' keys); None: all four.
     """
-    return {
-        **pipelines.replay_verdict(traj, steps, controller="computed-torque"),
-        # the same gait under the reference torques plus PD (replay.feedforward)
-        **pipelines.replay_verdict(traj, steps, controller="feedforward", prefix="replay_ff"),
-        # under the rigid-contact whole-body QP (replay.wbc.WholeBodyQP)
-        **pipelines.replay_verdict(traj, steps, controller="wbc", prefix="replay_wbc"),
-        # and under the soft-contact whole-body controller (replay.wbc.SoftWholeBody)
-        **pipelines.replay_verdict(traj, steps, controller="wbc-soft", prefix="replay_wbcs"),
-    }
+    out: dict[str, Any] = {}
+    for controller, prefix in VERDICT_PREFIXES.items():
+        if controllers is None or controller in controllers:
+            out.update(pipelines.replay_verdict(traj, steps, controller=controller, prefix=prefix))
+    return out
 
 
 GENERATORS: dict[str, Callable[[dict[str, Any], dict | None], tuple[dict[str, Any], dict]]] = {
