@@ -235,6 +235,7 @@ def quiet_whole_body_steps(
         if fresh:
             for j in range(nq):
                 s_qpos[j] = qpos[0, j]
+            for j in range(qvel.shape[1]):
                 s_qvel[j] = qvel[0, j]
             mjc.fwd_position(m, sd)
             mjc.fwd_velocity(m, sd)
