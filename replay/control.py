@@ -53,11 +53,12 @@ BASE_TRACKING = ("wbc", "wbc-soft")
 def default_controller(biped: Biped) -> str:
     """The controller ``"auto"`` stands for on ``biped``, chosen by measurement.
 
-    ``"wbc-soft"`` for a biped with flat feet (kaddar9: of the 43 committed speed-sweep optima
-    that pass their fine-grid re-check it holds every check for 10 steps on 20, computed torque
-    on 12, a subset of the 20; of the 41 k-scan optima 31 against none), ``"computed-torque"``
-    for point feet (the aoustin7 demo gait holds under computed torque and fails tracking under
-    ``"wbc-soft"``; the roussel4 steps agree under all controllers). See the model cards.
+    ``"wbc-soft"`` for a biped with flat feet (kaddar9: of the 50 committed speed-sweep optima
+    that pass their fine-grid re-check it holds every check for 10 steps on 33, the rigid QP
+    ``"wbc"`` on 18, computed torque on 17; of the 41 k-scan optima 29, 17 and 5),
+    ``"computed-torque"`` for point feet (the aoustin7 demo gait holds under computed torque and
+    fails tracking under ``"wbc-soft"``; the roussel4 steps agree under all controllers). See the
+    model cards.
     """
     return "wbc-soft" if biped.zmp_feet else "computed-torque"
 
