@@ -21,6 +21,7 @@ __all__ = [
     "com_vel",
     "crb",
     "factor_m",
+    "full_m",
     "fwd_position",
     "fwd_velocity",
     "get_state",
@@ -51,6 +52,7 @@ crb = types.ExternalFunction("mj_crb", _MD)
 factor_m = types.ExternalFunction("mj_factorM", _MD)
 com_vel = types.ExternalFunction("mj_comVel", _MD)
 fwd_position = types.ExternalFunction("mj_fwdPosition", _MD)
+full_m = types.ExternalFunction("mj_fullM", types.void(_P, _P, _P))  # (m, d, dst)
 fwd_velocity = types.ExternalFunction("mj_fwdVelocity", _MD)
 passive = types.ExternalFunction("mj_passive", _MD)
 step1 = types.ExternalFunction("mj_step1", _MD)

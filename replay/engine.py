@@ -10,8 +10,8 @@ an MjData holding the copy's state, so a copy's run does not depend on the other
 The ``ideal`` reset writes the target velocity (`replay.reset.ideal_reset`); its impulses and
 work are solved after the run (`replay.reset.solve_reset`), off the stepping loop.
 
-A single replay under the compiled point-foot controller or the closed-form soft-contact
-whole-body controller hands the passes no event test can act on (`Engine.quiet_window`) to one
+A single replay under the compiled point-foot controller or a compiled whole-body controller
+(`replay.wbc`) hands the passes no event test can act on (`Engine.quiet_window`) to one
 compiled loop (`replay.quiet.QuietStepping`): the same arithmetic in the same order, so the run
 is the same bit for bit (`COMPILED_PASSES` = False takes every pass in Python, for the tests
 that compare).

@@ -2,7 +2,8 @@
 
 A pass of `replay.engine.Engine` for one copy under the point-foot computed torque (the
 compiled kernel's contact sets) or under the soft-contact whole-body controller in its closed
-form (`replay.wbc.SoftWholeBody`, `replay.soft_kernels.quiet_whole_body_steps`) costs
+form (`replay.wbc.SoftWholeBody`) or the rigid-contact QP (`replay.wbc.WholeBodyQP`; both in
+`replay.quiet_kernels.quiet_whole_body_steps`) costs
 ~200 us in Python against ~10 us for MuJoCo's step. Most
 passes change nothing but the state: no event test fires. `QuietStepping` hands those passes
 to one compiled loop that calls MuJoCo's C functions (`gaitsim.mjc`) and the same controller
@@ -17,10 +18,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from replay import kernels, soft_contact, soft_kernels
+from replay import kernels, quiet_kernels, soft_contact
 from replay.backends import RECORD_STATE, SingleBackend
 from replay.control import Phase
-from replay.wbc import SoftWholeBody
+from replay.wbc import SoftWholeBody, WholeBodyQP
 
 __all__ = ["QuietStepping"]
 
@@ -44,6 +45,7 @@ class QuietStepping:
         self.x = np.zeros((1, 3 * nq))
         self.u = np.zeros((1, nu))
         self.raw = np.zeros((1, nu))
+        self.out = np.zeros(nu)  # a whole-body law's controls
         self.tau = np.zeros(1)
         self.count = np.zeros(4, np.int64)
         self.held_rec = np.zeros(0, np.intp)  # each quiet sample's contact set (its index)
@@ -61,10 +63,12 @@ class QuietStepping:
             return None
         return cls(engine)
 
-    def _whole_body(self, engine) -> SoftWholeBody | None:
+    def _whole_body(self, engine) -> SoftWholeBody | WholeBodyQP | None:
         """The copy's whole-body controller where its compiled form applies, else None."""
         whole = engine.controls[0].whole
-        return whole if isinstance(whole, SoftWholeBody) and whole.closed_form else None
+        if isinstance(whole, SoftWholeBody):
+            return whole if whole.closed_form else None
+        return whole if isinstance(whole, WholeBodyQP) and whole.compiled else None
 
     def _step_args(self, engine, kk: int) -> tuple | None:
         """Step ``kk``'s kernel, contact sets and kernel arguments.
@@ -94,13 +98,11 @@ class QuietStepping:
             self._steps[kk] = args
         return self._steps[kk]
 
-    def _whole_body_args(self, engine, st, whole: SoftWholeBody) -> tuple:
-        """`_step_args` under `replay.wbc.SoftWholeBody`: every step, every phase."""
-        cs = engine.controls[0]
-        ex, sd = whole.exact, cs.scratch
+    def _whole_body_args(self, engine, st, whole) -> tuple:
+        """`_step_args` under a whole-body controller: every step, every phase."""
+        sd = engine.controls[0].scratch
         phase = st.row is not None
         phases = [st.phase] if st.phase is not None else list(st.ref.phases)
-        scratch = (sd.qpos, sd.qvel, sd.qacc, sd.qfrc_inverse)
         ref = (
             st.table, st._ctrl, st.t_rel, st.s_ref if phase else st.t_rel,
             st.row if phase else st.t_rel[:0], phase, int(st.x_index),
@@ -109,12 +111,47 @@ class QuietStepping:
             np.array([p.t0 for p in phases]), float(st.ref.t[0]), float(st.duration),
             st.phase is not None,
         )  # fmt: skip
-        law = (
-            whole.tracking_weight, whole.unact, whole.g_step, soft_contact.TOL,
-            soft_contact.MAX_NEWTON, soft_contact.FD_STEP, ex.bplus, ex.lo, ex.hi,
-            float(whole.gains.kp), float(whole.gains.kd),
+        sets = [tuple(p.contacts) for p in phases]
+        g = whole.gains
+        nv = whole.biped.nv
+        if isinstance(whole, SoftWholeBody):
+            ex = whole.exact
+            plan, frc, _ = whole.buffers
+            soft = (
+                sd.qacc, sd.qfrc_inverse, sd.qpos, sd.qvel, float(g.kp), float(g.kd),
+                whole.tracking_weight, whole.unact, whole.g_step, soft_contact.TOL,
+                soft_contact.MAX_NEWTON, soft_contact.FD_STEP, ex.bplus, ex.lo, ex.hi, plan, frc,
+            )  # fmt: skip
+            law = (False, soft, quiet_kernels.empty_like_args(self._rigid_args(whole, sd, [()])))
+        else:
+            rigid = self._rigid_args(whole, sd, sets)
+            soft = (
+                sd.qacc, sd.qfrc_inverse, sd.qpos, sd.qvel, 0.0, 0.0, whole.tracking_weight,
+                whole.unact, 0.0, 0.0, 0, 0.0, np.zeros((nv, nv)), whole.lo, whole.hi,
+                np.zeros(nv), np.zeros(nv),
+            )  # fmt: skip
+            law = (True, quiet_kernels.empty_like_args(soft), rigid)
+        return (whole, sets, (ref, clock, law))
+
+    @staticmethod
+    def _rigid_args(whole, sd, sets) -> tuple:
+        """`replay.wbc_kernels.rigid_law`'s arguments for the phases' contact ``sets``."""
+        m, w, g = whole.biped.model, whole.weights, whole.gains
+        kmax = max(len(c) for c in sets)
+        sites = np.zeros((len(sets), kmax), np.intp)
+        for i, c in enumerate(sets):
+            sites[i, : len(c)] = [m.site(name).id for name in c]
+        return (
+            sd.qpos, sd.qvel, sd.site_xpos, sd.qfrc_bias, sd.qfrc_passive, float(g.kp),
+            float(g.kd), np.asarray(whole.tracking_weight, float), np.asarray(whole.act, np.intp),
+            np.asarray(whole.unact, np.intp), np.asarray(whole.inv_gear, float), float(w.ctrl),
+            float(w.force), float(w.contact_kp), float(w.contact_kd), float(w.f_min),
+            float(getattr(whole, "mu", 0.0)), sites, np.ascontiguousarray(m.site_bodyid[sites]),
+            np.array([len(c) for c in sets], np.intp), whole.anchors.anchor,
+            whole.anchors.anchored, np.asarray(whole.lo, float), np.asarray(whole.hi, float),
+            np.asarray(getattr(whole, "limited", whole.lo == whole.lo), np.bool_),
+            np.empty(whole.biped.nv + 2 * kmax),
         )  # fmt: skip
-        return (whole, [tuple(p.contacts) for p in phases], (scratch, ref, clock, law))
 
     def run(self, engine) -> None:
         """Takes the copy's quiet passes from its current state (none where they do not apply)."""
@@ -152,31 +189,25 @@ class QuietStepping:
             return
 
     def _whole_body_passes(self, engine, whole, kk, step_args, window, watch, after) -> int:
-        """`replay.soft_kernels.quiet_whole_body_steps` from the copy's state; its code."""
-        scratch, ref, clock, law = step_args
+        """`replay.quiet_kernels.quiet_whole_body_steps` from the copy's state; its code."""
+        ref, clock, (rigid, soft_args, rigid_args) = step_args
         rec = engine.runs[0].record
         if self.held_rec.size < rec.state.shape[0]:
             grown = np.zeros(rec.state.shape[0], np.intp)
             grown[: self.held_rec.size] = self.held_rec
             self.held_rec = grown
-        ptrs = np.append(self.ptrs, engine.controls[0].scratch._address)
+        sd = engine.controls[0].scratch
+        ptrs = np.append(self.ptrs, sd._address)
         reanchor = bool(engine.reanchor)
         shift = float(engine.shift[0]) if reanchor else 0.0
         stats = np.zeros(4)
-        ex = whole.exact
-        (plan, frc, out) = whole.buffers
         try:
-            return soft_kernels.quiet_whole_body_steps(
+            return quiet_kernels.quiet_whole_body_steps(
                 ptrs, self.warn, self.warn_out, self.data_ctrl, self.kin[7], self.kin[8],
-                self.kin[9], *scratch, *ref, shift, reanchor, *clock, *law, window, watch,
-                after, int(engine.options.control_every), engine.ctrl[0], self.count, stats,
-                rec.state, rec.qref, rec.ctrl, rec.step, self.held_rec, kk, self.x, self.u,
-                self.tau, plan, frc, out,
+                self.kin[9], sd.qpos, sd.qvel, *ref, shift, reanchor, *clock, rigid, soft_args,
+                rigid_args, window, watch, after, int(engine.options.control_every), engine.ctrl[0],
+                self.count, stats, rec.state, rec.qref, rec.ctrl, rec.step, self.held_rec, kk,
+                self.x, self.u, self.tau, self.out,
             )  # fmt: skip
         finally:
-            calls = int(stats[0])
-            whole.calls += calls
-            whole.infeasible_steps += int(stats[1])
-            ex.calls += calls
-            ex.clipped_steps += int(stats[2])
-            ex.worst_residual = max(ex.worst_residual, float(stats[3]))
+            whole.count_compiled(stats)

@@ -18,15 +18,9 @@ import numba
 import numpy as np
 
 from gaitsim import mjc
-from replay import kernels
 from replay.kernels import _solve_small
 
-__all__ = [
-    "inverse_jacobian",
-    "newton_unactuated",
-    "quiet_whole_body_steps",
-    "whole_body_torques",
-]
+__all__ = ["inverse_jacobian", "newton_unactuated", "soft_law", "whole_body_torques"]
 
 _VEL = 2  # mjSTAGE_VEL: the position and velocity stages are current
 _EPS = np.finfo(np.float64).eps
@@ -193,71 +187,22 @@ def whole_body_torques(  # noqa: D417
 
 
 @numba.njit(cache=True)
-def quiet_whole_body_steps(
-    ptrs, warn, warn_out, data_ctrl, site_xpos, qpos, qvel, s_qpos, s_qvel, s_qacc, s_qfrc,
-    table, ctrl_ref, t_rel, s_ref, row, phase, x_index, shift, reanchor, phase_t0, ref_t0,
-    duration, single, weight, un, eps, tol, max_newton, fd_step, bplus, lo, hi, kp, kd, window,
-    watch, watch_after, every, held, count, stats, state, qref, ctrl_rec, step_rec, held_rec,
-    step, x, u, tau, plan, frc, out,
-):  # fmt: skip
-    """`replay.kernels.quiet_steps` for `replay.wbc.SoftWholeBody` in its closed form.
+def soft_law(scratch, xr, nq, phase_index, args, out, stats) -> int:  # noqa: D417
+    """`whole_body_torques` as a law of `replay.quiet_kernels.quiet_whole_body_steps`.
 
-    Each pass is the engine's: the reference at the clock (`replay.kernels.reference_rows`), its
-    hip x moved by ``shift`` with ``reanchor``; the contact set the reference holds (the index
-    of its phase, by the phases' start times ``phase_t0``, into ``held_rec``; 0 for a
-    ``single`` phase); the controller
-    model's state staged in the scratch MjData ``ptrs[4]`` (``mj_fwdPosition``,
-    ``mj_fwdVelocity``, as `replay.control.ControlSet.data_at`; ``s_*`` are live views of its
-    fields) and `whole_body_torques` there. ``stats`` accumulates the controller's calls, its
-    singular programmes, its clipped calls and its largest residual. Returns as `quiet_steps`.
+    ``args`` = (qacc, qfrc_inverse, qpos, qvel views of the scratch data, K_p, K_d, weights,
+    unactuated dofs, G's step, Newton's tolerance, iterations and step, B⁺, lo, hi, plan,
+    frc). ``stats`` accumulates calls, singular programmes, clipped calls, the largest
+    residual. Returns 1 if a control was clipped, else 0.
     """
-    m, d, hip, sig, sd = ptrs[0], ptrs[1], ptrs[2], np.int32(ptrs[3]), ptrs[4]
-    nq, nu = qpos.shape[1], data_ctrl.size
-    absurd = window[3]
-    scratch = np.array([m, sd], np.intp)
-    while True:
-        size = count[3]
-        if size == state.shape[0]:
-            return kernels.QUIET_FULL
-        if kernels.pass_opens(
-            m, d, sig, state, size, window, site_xpos, hip, watch, watch_after, tau
-        ):  # fmt: skip
-            return kernels.QUIET_EVENT
-        kernels.reference_rows(table, ctrl_ref, t_rel, s_ref, row, phase, qpos, tau, x, u)
-        if reanchor:
-            x[0, x_index] += shift
-        if single:
-            held_rec[size] = 0
-        else:
-            held_rec[size] = np.searchsorted(phase_t0, ref_t0 + min(tau[0], duration), "right") - 1
-        fresh = every == 1 or count[0] % every == 0
-        clipped = False
-        if fresh:
-            for j in range(nq):
-                s_qpos[j] = qpos[0, j]
-            for j in range(qvel.shape[1]):
-                s_qvel[j] = qvel[0, j]
-            mjc.fwd_position(m, sd)
-            mjc.fwd_velocity(m, sd)
-            residual, singular, clip = whole_body_torques(
-                scratch, s_qacc, s_qfrc, s_qpos, s_qvel, x[0, :nq], x[0, nq : 2 * nq],
-                x[0, 2 * nq :], kp, kd, weight, un, eps, tol, max_newton, fd_step, bplus, lo, hi,
-                plan, frc, out,
-            )  # fmt: skip
-            stats[0] += 1.0
-            stats[1] += singular
-            stats[2] += clip
-            stats[3] = max(stats[3], residual)
-            for k in range(nu):
-                if not abs(out[k]) <= absurd:
-                    return kernels.QUIET_EVENT
-                u[0, k] = out[k]
-            clipped = clip == 1
-        else:
-            for k in range(nu):
-                u[0, k] = held[k]
-        if kernels.pass_closes(
-            m, d, warn, warn_out, data_ctrl, qvel, u, x, held, count, clipped, qref, ctrl_rec,
-            step_rec, step, size,
-        ):  # fmt: skip
-            return kernels.QUIET_DIVERGED
+    s_qacc, s_qfrc, s_qpos, s_qvel, kp, kd, weight, un, eps, tol, max_newton, fd_step = args[:12]
+    bplus, lo, hi, plan, frc = args[12:]
+    residual, singular, clip = whole_body_torques(
+        scratch, s_qacc, s_qfrc, s_qpos, s_qvel, xr[:nq], xr[nq : 2 * nq], xr[2 * nq :], kp, kd,
+        weight, un, eps, tol, max_newton, fd_step, bplus, lo, hi, plan, frc, out,
+    )  # fmt: skip
+    stats[0] += 1.0
+    stats[1] += singular
+    stats[2] += clip
+    stats[3] = max(stats[3], residual)
+    return clip

@@ -16,11 +16,15 @@ on the foot), the actuator controls u being linear in them:
   floating base (hip x, z and trunk pitch, each ``q̈_ref + K_d ė + K_p e``), plus small
   regularisation of the controls and the forces.
 
-Solved with DAQP (a dual active-set QP solver, a wheel) through its direct API: measured
-34 µs per solve against 133 µs through `qpsolvers` for this problem size (19 variables, 39
-constraints) on the development machine. If the programme is infeasible (a plan that needs more
-torque than the actuators have), it is solved again without the torque bounds and the controls
-are clipped; each such step is counted in `WholeBodyQP.infeasible_steps`.
+Built and solved in one compiled call (`replay.wbc_kernels.rigid_whole_body_torques`:
+Goldfarb and Idnani's dual active-set method, ~30 µs with the build on the development machine,
+the single replay's quiet passes in one compiled loop, `replay.quiet`), which agrees with DAQP
+to ~1e-8 (tested). Where it does not solve the programme (degenerate, or infeasible), DAQP (a
+dual active-set QP solver, a wheel) solves the numpy build through its direct API (34 µs per
+solve against 133 µs through `qpsolvers` for 19 variables and 39 constraints); counted in
+`WholeBodyQP.daqp_steps`. If the programme is infeasible (a plan that needs more torque than the
+actuators have), it is solved again without the torque bounds and the controls are clipped;
+each such step is counted in `WholeBodyQP.infeasible_steps`.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ import numpy as np
 
 from gaitsim import dynamics
 from gaitsim.models import Biped
-from replay import soft_contact, soft_kernels
+from replay import soft_contact, soft_kernels, wbc_kernels
 from replay.controller import Gains, ctrl_bounds
 
 __all__ = ["WbcWeights", "WholeBodyQP", "default_task_gains", "default_weights"]
@@ -103,7 +107,9 @@ class ContactAnchors:
         self.weights = weights
         self._jac = np.zeros((3, biped.nv))
         self._jdot = np.zeros((3, biped.nv))
-        self.anchor: dict[str, np.ndarray] = {}
+        nsite = biped.model.nsite
+        self.anchor = np.zeros((nsite, 2))  # by site id, where ``anchored``
+        self.anchored = np.zeros(nsite, np.uint8)
 
     def rows(
         self, data: mujoco.MjData, contacts: tuple[str, ...]
@@ -112,12 +118,13 @@ class ContactAnchors:
         m, w = self.biped.model, self.weights
         k = len(contacts)
         jac, jdq, acc = np.zeros((2 * k, self.biped.nv)), np.zeros(2 * k), np.zeros(2 * k)
-        for key in [s for s in self.anchor if s not in contacts]:
-            del self.anchor[key]
-        for i, site in enumerate(contacts):
-            sid = m.site(site).id
+        sids = [m.site(site).id for site in contacts]
+        self.anchored[np.setdiff1d(np.arange(m.nsite), sids)] = 0
+        for i, sid in enumerate(sids):
             pos = data.site_xpos[sid][[0, 2]]
-            anchor = self.anchor.setdefault(site, pos.copy())
+            if not self.anchored[sid]:
+                self.anchor[sid], self.anchored[sid] = pos, 1
+            anchor = self.anchor[sid]
             mujoco.mj_jacSite(m, data, self._jac, None, sid)
             mujoco.mj_jacDot(m, data, self._jdot, None, data.site_xpos[sid], m.site_bodyid[sid])
             rows = self._jac[[0, 2]]
@@ -184,6 +191,9 @@ class WholeBodyQP(_WholeBody):
         super().__init__(biped, gains, weights)
         self.mu = dynamics.floor_friction(biped) if mu is None else float(mu)
         self._m = np.zeros((biped.nv, biped.nv))
+        self.limited = np.isfinite(self.lo) | np.isfinite(self.hi)
+        self.compiled = True  # the compiled active-set solve first (False: DAQP only)
+        self.daqp_steps = 0  # calls solved by DAQP
         self.clipped_steps = 0
         self.last: dict[str, np.ndarray] = {}
 
@@ -204,6 +214,19 @@ class WholeBodyQP(_WholeBody):
         b, w = self.biped, self.weights
         nv, nu, k = b.nv, b.nu, len(contacts)
         n = nv + 2 * k
+        m = b.model
+        sites = np.array([m.site(c).id for c in contacts], np.intp)
+        x, raw = np.empty(n), np.empty(nu)
+        solved = self.compiled and wbc_kernels.rigid_whole_body_torques(
+            np.array([m._address, data._address], np.intp), data.qpos, data.qvel,
+            data.site_xpos, data.qfrc_bias, data.qfrc_passive, qpos_ref, qvel_ref, qacc_ref,
+            float(self.gains.kp), float(self.gains.kd), self.tracking_weight, self.act,
+            self.unact, self.inv_gear, w.ctrl, w.force, w.contact_kp, w.contact_kd, w.f_min,
+            self.mu, sites, m.site_bodyid[sites], self.anchors.anchor, self.anchors.anchored,
+            self.lo, self.hi, self.limited, raw, x,
+        )  # fmt: skip
+        if solved:
+            return self._controls(x, raw, contacts, "optimal")
         mujoco.mj_fullM(b.model, data, self._m)
         h = np.asarray(data.qfrc_bias) - np.asarray(data.qfrc_passive)
         jac, jdq, acc = self.anchors.rows(data, tuple(contacts))
@@ -245,7 +268,17 @@ class WholeBodyQP(_WholeBody):
         lim_lo = np.where(np.isfinite(self.lo), self.lo, -_FREE)[limited] - t0[limited]
         lim_hi = np.where(np.isfinite(self.hi), self.hi, _FREE)[limited] - t0[limited]
         x, status = self._solve(H, lin, a_eq, b_eq, a_in, up, low, a_lim, lim_lo, lim_hi)
-        ctrl = T @ x + t0
+        self.daqp_steps += 1
+        return self._controls(x, T @ x + t0, contacts, status)
+
+    def count_compiled(self, stats: np.ndarray) -> None:
+        """Adds the compiled passes' counts (calls, left to DAQP, clipped; `replay.quiet`)."""
+        self.calls += int(stats[0]) - int(stats[1])  # an unsolved call is taken again
+        self.clipped_steps += int(stats[2])
+
+    def _controls(self, x, ctrl, contacts, status: str) -> np.ndarray:
+        """The clipped controls of a solution ``x``, its record in `last` and the counters."""
+        nv = self.biped.nv
         clipped = np.clip(ctrl, self.lo, self.hi)
         self.clipped_steps += bool(np.any(clipped != ctrl))
         self.calls += 1
@@ -392,6 +425,15 @@ class SoftWholeBody(_WholeBody):
         self.calls += 1
         # the exact soft-contact solve for the planned actuated accelerations, from the plan
         return self.exact.realise(data, plan, start=plan)
+
+    def count_compiled(self, stats: np.ndarray) -> None:
+        """Adds the compiled passes' counts (calls, singular, clipped, worst residual)."""
+        ex, calls = self.exact, int(stats[0])
+        self.calls += calls
+        self.infeasible_steps += int(stats[1])
+        ex.calls += calls
+        ex.clipped_steps += int(stats[2])
+        ex.worst_residual = max(ex.worst_residual, float(stats[3]))
 
     def _fast(self, data, qpos_ref, qvel_ref, qacc_ref) -> np.ndarray:
         """`__call__` in one compiled call (`replay.soft_kernels.whole_body_torques`)."""

@@ -246,19 +246,20 @@ _WBC_RUNS = {
 }
 
 
+@pytest.mark.parametrize("controller", ["wbc-soft", "wbc"])
 @pytest.mark.parametrize("name", list(_WBC_RUNS))
 def test_compiled_whole_body_passes_are_the_python_passes_bit_for_bit(
-    committed_optimum, monkeypatch, name
+    committed_optimum, monkeypatch, name, controller
 ):
-    """Under ``wbc-soft`` on a footed gait (double support, passive toe impact, single
-    support, touchdown) the compiled quiet passes give the run of the Python passes."""
+    """Under either whole-body controller on a footed gait (double support, passive toe impact,
+    single support, touchdown) the compiled quiet passes give the run of the Python passes."""
     from replay import engine
 
     traj = committed_optimum("active", 0.6)
     runs = []
     for compiled in (True, False):
         monkeypatch.setattr(engine, "COMPILED_PASSES", compiled)
-        runs.append(replay.replay(traj, steps=2, controller="wbc-soft", **_WBC_RUNS[name]))
+        runs.append(replay.replay(traj, steps=2, controller=controller, **_WBC_RUNS[name]))
     fast, slow = runs
     for field in ("t", "qpos", "qvel", "qpos_ref", "ctrl", "step", "com"):
         assert np.array_equal(getattr(fast, field), getattr(slow, field)), field

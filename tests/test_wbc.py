@@ -198,3 +198,50 @@ def test_the_inverse_dynamics_jacobian_is_symmetric():
     mujoco.mjd_inverseFD(biped.model, data, 1e-3, 0, None, None, jac_t, None, None, None, None)
     scale = np.max(np.abs(jac_t))
     assert np.max(np.abs(jac_t - jac_t.T)) < 1e-9 * scale
+
+
+@pytest.mark.parametrize(("name", "variant", "held"), CASES, ids=lambda c: str(c))
+@pytest.mark.parametrize("seed", [0, 3])
+def test_the_compiled_qp_is_daqps_solution(name, variant, held, seed):
+    """The rigid QP's compiled build and active-set solve (`replay.wbc_kernels`) give the
+    controls of the numpy build solved by DAQP."""
+    biped = models.load_model(name, **variant)
+    data, qr, vr, ar = _state(biped, seed)
+    data.qpos[biped.joint_index("rootz")] -= 0.001  # loaded, some cones active
+    mujoco.mj_forward(biped.model, data)
+    fast, slow = WholeBodyQP(biped), WholeBodyQP(biped)
+    slow.compiled = False
+    a, b = fast(data, qr, vr, ar, held), slow(data, qr, vr, ar, held)
+    assert fast.daqp_steps == 0 and slow.daqp_steps == 1
+    assert np.allclose(a, b, rtol=1e-7, atol=1e-6)
+    for s in held:
+        assert np.allclose(fast.last["forces"][s], slow.last["forces"][s], rtol=1e-7, atol=1e-5)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_active_set_solve_is_daqps_on_random_programmes(seed):
+    """Goldfarb-Idnani's method (`replay.wbc_kernels.active_set_qp`) against DAQP on strictly
+    convex programmes with equalities and inequalities, several of them active."""
+    import daqp
+
+    from replay.wbc_kernels import active_set_qp
+
+    rng = np.random.default_rng(seed)
+    n, me, mi = 10, 3, 12
+    r = rng.normal(size=(n, n))
+    h = r @ r.T + 0.1 * np.eye(n)
+    lin = rng.normal(size=n) * 10
+    x0 = rng.normal(size=n)  # a feasible point, so that the programme is feasible
+    a, g = rng.normal(size=(me, n)), rng.normal(size=(mi, n))
+    b, gb = a @ x0, g @ x0 + rng.uniform(0.0, 1.0, mi)
+    x = np.empty(n)
+    assert active_set_qp(h, lin, a, b, g, gb, x, 200)
+    rows = np.vstack([a, g])
+    upper = np.concatenate([b, gb])
+    lower = np.concatenate([b, np.full(mi, -1e30)])
+    sense = np.concatenate([np.full(me, 5), np.zeros(mi)]).astype(np.intc)
+    ref, _, flag, _ = daqp.solve(h, lin, rows, upper, lower, sense)
+    assert flag == 1
+    assert np.sum(g @ ref > gb - 1e-7) >= 1  # some inequality holds at its bound
+    np.testing.assert_allclose(x, ref, rtol=1e-6, atol=1e-6)
+    assert np.max(np.abs(a @ x - b)) < 1e-10 and np.all(g @ x <= gb + 1e-9)

@@ -17,8 +17,8 @@
 * ``wbc``: the whole-body controllers' replay of a footed gait (the committed kaddar9
   active-arm optimum at 1.0 m/s, rebuilt from its optimisation variables, `_WBC_GAIT_X`)
   against raw open-loop ``mj_step`` as for ``replay``: ``wbc_soft_ratio`` under ``wbc-soft``
-  (the default on flat feet; 10 steps) and ``wbc_ratio`` under the rigid-contact QP ``wbc``
-  (2 steps).
+  (the default on flat feet) and ``wbc_ratio`` under the rigid-contact QP ``wbc``, 10 steps
+  each.
 * ``validate``: `gaitsim.app.pipelines.validate` of the demo gait for 10 steps with its
   ``.rrd`` and video (``validate_seconds``), and the frames per second of its video
   (``render_fps``: frames over the rendering and encoding time; validate starts the render
@@ -132,7 +132,7 @@ def wbc_figures(repeats: int) -> dict[str, Any]:
 
     gait = _wbc_gait()
     out: dict[str, Any] = {}
-    for key, controller, steps in (("wbc_soft", "wbc-soft", 10), ("wbc", "wbc", 2)):
+    for key, controller, steps in (("wbc_soft", "wbc-soft", 10), ("wbc", "wbc", 10)):
         options = replay.ReplayOptions(steps=steps, controller=controller)
         sim.simulate(gait, replace(options, steps=1))  # compiles the kernels (cached on disk)
         walls, raws, run = [], [], None
