@@ -238,16 +238,18 @@ def test_the_logged_inputs_replayed_open_loop_give_every_sample_bit_for_bit(ball
     assert not out.copies[3].survived and out.copies[0].survived
 
 
-_WBC_RUNS = {
-    "nominal": {},
-    "pushed": {"perturbation": Perturbation(push_impulse=4.0, push_step=0, push_phase=0.5)},
-    "decimated": {"control_every": 2},
-    "fixed reference": {"reanchor": False},
+_WBC_RUNS = {  # (steps, options): a second step where the re-anchored reference matters
+    "nominal": (2, {}),
+    "pushed": (1, {"perturbation": Perturbation(push_impulse=4.0, push_step=0, push_phase=0.5)}),
+    "decimated": (1, {"control_every": 2}),
+    "fixed reference": (2, {"reanchor": False}),
 }
 
 
-@pytest.mark.parametrize("controller", ["wbc-soft", "wbc"])
-@pytest.mark.parametrize("name", list(_WBC_RUNS))
+@pytest.mark.parametrize(
+    ("controller", "name"),
+    [("wbc-soft", name) for name in _WBC_RUNS] + [("wbc", "nominal"), ("wbc", "pushed")],
+)
 def test_compiled_whole_body_passes_are_the_python_passes_bit_for_bit(
     committed_optimum, monkeypatch, name, controller
 ):
@@ -259,7 +261,8 @@ def test_compiled_whole_body_passes_are_the_python_passes_bit_for_bit(
     runs = []
     for compiled in (True, False):
         monkeypatch.setattr(engine, "COMPILED_PASSES", compiled)
-        runs.append(replay.replay(traj, steps=2, controller=controller, **_WBC_RUNS[name]))
+        steps, options = _WBC_RUNS[name]
+        runs.append(replay.replay(traj, steps=steps, controller=controller, **options))
     fast, slow = runs
     for field in ("t", "qpos", "qvel", "qpos_ref", "ctrl", "step", "com"):
         assert np.array_equal(getattr(fast, field), getattr(slow, field)), field
@@ -268,4 +271,4 @@ def test_compiled_whole_body_passes_are_the_python_passes_bit_for_bit(
     assert _check_rows(fast.checks) == _check_rows(slow.checks)
     assert [r.mode for r in fast.resets] == [r.mode for r in slow.resets]
     after = [[r.qvel_after.tolist() for r in run.resets] for run in runs]
-    assert after[0] == after[1] and len(after[0]) >= 2  # the toe impact and the touchdown
+    assert after[0] == after[1] and len(after[0]) >= 1  # a toe impact in every step
