@@ -188,7 +188,10 @@ def test_6_resume_with_other_parameters_is_refused(tmp_path):
 
 # 7. a bad Dask address: exit 2, one line, no store left --------------------------------------
 @pytest.mark.parametrize("address", ["garbage", "slurm:nosuch.json", "tcp://127.0.0.1:1"])
-def test_7_bad_dask_address(address, tmp_path, capsys):
+def test_7_bad_dask_address(address, tmp_path, capsys, monkeypatch):
+    from gaitsim.app import sweep
+
+    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT_S", 2)  # the refusal, not the 10 s wait
     refused(
         [
             "sweep",
