@@ -122,9 +122,10 @@ class QuietStepping:
                 whole.tracking_weight, whole.unact, whole.g_step, soft_contact.TOL,
                 soft_contact.MAX_NEWTON, soft_contact.FD_STEP, ex.bplus, ex.lo, ex.hi, plan, frc,
             )  # fmt: skip
-            law = (False, soft, quiet_kernels.empty_like_args(self._rigid_args(whole, sd, [()])))
+            unused = quiet_kernels.empty_like_args(self._rigid_args(whole, sd, [()], 0.0))
+            law = (False, soft, unused)
         else:
-            rigid = self._rigid_args(whole, sd, sets)
+            rigid = self._rigid_args(whole, sd, sets, whole.mu)
             soft = (
                 sd.qacc, sd.qfrc_inverse, sd.qpos, sd.qvel, 0.0, 0.0, whole.tracking_weight,
                 whole.unact, 0.0, 0.0, 0, 0.0, np.zeros((nv, nv)), whole.lo, whole.hi,
@@ -134,8 +135,12 @@ class QuietStepping:
         return (whole, sets, (ref, clock, law))
 
     @staticmethod
-    def _rigid_args(whole, sd, sets) -> tuple:
-        """`replay.wbc_kernels.rigid_law`'s arguments for the phases' contact ``sets``."""
+    def _rigid_args(whole, sd, sets, mu: float) -> tuple:
+        """`replay.wbc_kernels.rigid_law`'s arguments for the phases' contact ``sets``.
+
+        Built from either whole-body controller (their shared index sets, weights and anchors):
+        the soft one's, emptied, stand in for the law that does not run.
+        """
         m, w, g = whole.biped.model, whole.weights, whole.gains
         kmax = max(len(c) for c in sets)
         sites = np.zeros((len(sets), kmax), np.intp)
@@ -146,10 +151,10 @@ class QuietStepping:
             float(g.kd), np.asarray(whole.tracking_weight, float), np.asarray(whole.act, np.intp),
             np.asarray(whole.unact, np.intp), np.asarray(whole.inv_gear, float), float(w.ctrl),
             float(w.force), float(w.contact_kp), float(w.contact_kd), float(w.f_min),
-            float(getattr(whole, "mu", 0.0)), sites, np.ascontiguousarray(m.site_bodyid[sites]),
+            float(mu), sites, np.ascontiguousarray(m.site_bodyid[sites]),
             np.array([len(c) for c in sets], np.intp), whole.anchors.anchor,
             whole.anchors.anchored, np.asarray(whole.lo, float), np.asarray(whole.hi, float),
-            np.asarray(getattr(whole, "limited", whole.lo == whole.lo), np.bool_),
+            whole.limited,
             np.empty(whole.biped.nv + 2 * kmax),
         )  # fmt: skip
 

@@ -152,6 +152,7 @@ class _WholeBody:
         gear = np.asarray(biped.actuation_matrix)[self.act, np.arange(biped.nu)]
         self.inv_gear = 1.0 / gear
         self.lo, self.hi = ctrl_bounds(biped)
+        self.limited = np.isfinite(self.lo) | np.isfinite(self.hi)  # actuators with a bound
         self.anchors = ContactAnchors(biped, self.weights)
         w = self.weights
         self.tracking_weight = np.zeros(biped.nv)  # of each coordinate's desired acceleration
@@ -191,7 +192,6 @@ class WholeBodyQP(_WholeBody):
         super().__init__(biped, gains, weights)
         self.mu = dynamics.floor_friction(biped) if mu is None else float(mu)
         self._m = np.zeros((biped.nv, biped.nv))
-        self.limited = np.isfinite(self.lo) | np.isfinite(self.hi)
         self.compiled = True  # the compiled active-set solve first (False: DAQP only)
         self.daqp_steps = 0  # calls solved by DAQP
         self.clipped_steps = 0
@@ -263,7 +263,7 @@ class WholeBodyQP(_WholeBody):
             a_in.append(row)
             up += [0.0, 0.0, _FREE]
             low += [-_FREE, -_FREE, w.f_min]
-        limited = np.isfinite(self.lo) | np.isfinite(self.hi)
+        limited = self.limited
         a_lim = T[limited]
         lim_lo = np.where(np.isfinite(self.lo), self.lo, -_FREE)[limited] - t0[limited]
         lim_hi = np.where(np.isfinite(self.hi), self.hi, _FREE)[limited] - t0[limited]
@@ -360,8 +360,7 @@ class SoftWholeBody(_WholeBody):
         self.exact = SoftContactComputedTorque(biped, self.gains)
         # what does not change between calls: the weights, the bounds' rows, the senses
         self._h0 = np.diag(self.tracking_weight + 1e-9)  # strictly convex where a weight is zero
-        self._limited = np.isfinite(self.lo) | np.isfinite(self.hi)
-        lim = self._limited
+        lim = self.limited
         self._hi_lim = np.where(np.isfinite(self.hi), self.hi, _FREE)[lim]
         self._lo_lim = np.where(np.isfinite(self.lo), self.lo, -_FREE)[lim]
         # without actuator bounds and the held points' term, the programme has a closed form
@@ -406,7 +405,7 @@ class SoftWholeBody(_WholeBody):
             miss = jac @ des + jdq - acc
             H += w.hold * jac.T @ jac
             lin += w.hold * jac.T @ miss
-        lim = self._limited
+        lim = self.limited
         t0 = r0[self.act] * self.inv_gear
         rows = np.vstack([G[self.unact], (G[self.act] * self.inv_gear[:, None])[lim]])
         free = -r0[self.unact]
