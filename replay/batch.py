@@ -50,6 +50,7 @@ from replay.sim import (
     resolved,
     result_of,
 )
+from replay.wbc import WbcWeights
 
 __all__ = ["BatchResult", "CopyResult", "replay_batch"]
 
@@ -161,6 +162,7 @@ def replay_batch(
     log_inputs: bool = False,
     timestep: float | None = None,
     contact_timeconst: float | None = None,
+    wbc_weights: WbcWeights | None = None,
 ) -> BatchResult:
     """Replays one perturbed copy of ``trajectory`` per perturbation, all in one batch.
 
@@ -182,6 +184,7 @@ def replay_batch(
         log_inputs: keep what the copies were given (`BatchResult.inputs`).
         timestep: `replay.ReplayOptions.timestep`.
         contact_timeconst: `replay.ReplayOptions.contact_timeconst`.
+        wbc_weights: `replay.ReplayOptions.wbc_weights`.
 
     Returns:
         The `BatchResult`.
@@ -200,6 +203,7 @@ def replay_batch(
         reanchor=reanchor,
         timestep=timestep,
         contact_timeconst=contact_timeconst,
+        wbc_weights=wbc_weights,
     )
     perts = [Perturbation() if p is None else p for p in perturbations]
     n = len(perts)
@@ -223,6 +227,7 @@ def replay_batch(
                 log_inputs=log_inputs,
                 timestep=timestep,
                 contact_timeconst=contact_timeconst,
+                wbc_weights=wbc_weights,
             )
             for lo in range(0, n, chunk)
         ]
@@ -258,7 +263,10 @@ def _run(trajectory, perts, options, record, nthread, wall0, log_inputs) -> Batc
             sim, ctl = (nominal, nominal) if key == (1.0, 1.0, None) else load_bipeds(
                 trajectory, options.friction, p, **contact
             )  # fmt: skip
-            cs = ControlSet(ctl, options.gains, mu=mu, controller=options.controller)
+            cs = ControlSet(
+                ctl, options.gains, mu=mu, controller=options.controller,
+                wbc_weights=options.wbc_weights,
+            )  # fmt: skip
             variants[key] = (sim, cs)
         keys.append(key)
     sims = [variants[key][0] for key in keys]

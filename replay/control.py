@@ -35,7 +35,7 @@ from replay.controller import (
 from replay.feedforward import FeedforwardPD
 from replay.soft_contact import SoftContactComputedTorque
 from replay.steps import StepInfo
-from replay.wbc import SoftWholeBody, WholeBodyQP
+from replay.wbc import SoftWholeBody, WbcWeights, WholeBodyQP
 
 __all__ = [
     "ControlSet",
@@ -103,7 +103,15 @@ class ControlSet:
     soft contacts).
     """
 
-    def __init__(self, biped: Biped, gains: Gains, *, mu: float | None, controller: str):
+    def __init__(
+        self,
+        biped: Biped,
+        gains: Gains,
+        *,
+        mu: float | None,
+        controller: str,
+        wbc_weights: WbcWeights | None = None,
+    ):
         self.biped = biped
         self.rigid = ComputedTorque(biped, gains, mu=mu)
         self.soft = SoftContactComputedTorque(biped, gains)
@@ -111,9 +119,9 @@ class ControlSet:
         self.fast = BatchComputedTorque(biped, gains)
         self.whole: Controller | None = None
         if controller == "wbc":
-            self.whole = WholeBodyQP(biped, gains, mu=mu)
+            self.whole = WholeBodyQP(biped, gains, wbc_weights, mu=mu)
         elif controller == "wbc-soft":
-            self.whole = SoftWholeBody(biped, gains)
+            self.whole = SoftWholeBody(biped, gains, wbc_weights)
         self.lo, self.hi = self.rigid.lo, self.rigid.hi
         self.scratch = mujoco.MjData(biped.model)
         self._chosen: dict[tuple, Controller | None] = {}

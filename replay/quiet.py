@@ -119,15 +119,16 @@ class QuietStepping:
             plan, frc, _ = whole.buffers
             soft = (
                 sd.qacc, sd.qfrc_inverse, sd.qpos, sd.qvel, float(g.kp), float(g.kd),
-                whole.tracking_weight, whole.unact, whole.g_step, soft_contact.TOL,
-                soft_contact.MAX_NEWTON, soft_contact.FD_STEP, ex.bplus, ex.lo, ex.hi, plan, frc,
+                whole.tracking_weight, float(whole.weights.ctrl_ref), whole.unact, whole.g_step,
+                soft_contact.TOL, soft_contact.MAX_NEWTON, soft_contact.FD_STEP, ex.bplus, ex.lo,
+                ex.hi, plan, frc,
             )  # fmt: skip
             unused = quiet_kernels.empty_like_args(self._rigid_args(whole, sd, [()], 0.0))
             law = (False, soft, unused)
         else:
             rigid = self._rigid_args(whole, sd, sets, whole.mu)
             soft = (
-                sd.qacc, sd.qfrc_inverse, sd.qpos, sd.qvel, 0.0, 0.0, whole.tracking_weight,
+                sd.qacc, sd.qfrc_inverse, sd.qpos, sd.qvel, 0.0, 0.0, whole.tracking_weight, 0.0,
                 whole.unact, 0.0, 0.0, 0, 0.0, np.zeros((nv, nv)), whole.lo, whole.hi,
                 np.zeros(nv), np.zeros(nv),
             )  # fmt: skip

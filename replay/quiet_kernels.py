@@ -71,7 +71,7 @@ def quiet_whole_body_steps(
             if rigid:
                 code = wbc_kernels.rigid_law(scratch, x[0], nq, ph, rigid_args, out, stats)
             else:
-                code = soft_kernels.soft_law(scratch, x[0], nq, ph, soft_args, out, stats)
+                code = soft_kernels.soft_law(scratch, x[0], u[0], nq, ph, soft_args, out, stats)
             if code == LAW_UNSOLVED:
                 return kernels.QUIET_EVENT
             for k in range(nu):

@@ -29,7 +29,7 @@ from replay.record import derive
 from replay.reset import solve_reset
 from replay.run_checks import segments, simulation_checks, takeoffs
 from replay.steps import phase_variable
-from replay.wbc import default_task_gains
+from replay.wbc import WbcWeights, default_task_gains, default_weights
 
 __all__ = ["ReplayOptions", "ReplayResult", "Simulated", "replay", "simulate"]
 
@@ -90,6 +90,9 @@ class ReplayOptions:
             towards a point the legs cannot reach, and the error grows with every step
             (measured on kaddar9: see its card). The joint-space controllers do not read the
             reference's hip position; for them it changes nothing.
+        wbc_weights: the whole-body controllers' weights and contact gains
+            (`replay.wbc.WbcWeights`); None (the default): `replay.wbc.default_weights`. The
+            result's options give the weights used.
     """
 
     steps: int = 10
@@ -105,6 +108,7 @@ class ReplayOptions:
     reanchor: bool = True
     timestep: float | None = None
     contact_timeconst: float | None = None
+    wbc_weights: WbcWeights | None = None
 
     def __post_init__(self) -> None:
         if self.clock not in ("auto", "time", "phase"):
@@ -128,6 +132,11 @@ class ReplayOptions:
         ):
             raise TrajectoryError(
                 f"control_every must be an integer >= 1, got {self.control_every!r}"
+            )
+        if self.wbc_weights is not None and not isinstance(self.wbc_weights, WbcWeights):
+            raise TrajectoryError(
+                "wbc_weights must be a replay.wbc.WbcWeights or None,"
+                f" got {type(self.wbc_weights).__name__}"
             )
         if self.reset not in ("ideal", "pulse"):
             raise TrajectoryError(f"reset must be 'ideal' or 'pulse', got {self.reset!r}")
@@ -268,6 +277,7 @@ class ReplayResult:
                     "reanchor": self.options.reanchor,
                     "timestep": self.options.timestep,
                     "contact_timeconst": self.options.contact_timeconst,
+                    "wbc_weights": dataclasses.asdict(self.options.wbc_weights),
                 },
                 "steps_completed": self.steps_completed,
                 "fell": self.fell,
@@ -459,14 +469,16 @@ class Simulated:
 def resolved(
     options: ReplayOptions, trajectory: GaitTrajectory, biped: models.Biped | None = None
 ) -> ReplayOptions:
-    """``options`` with ``controller="auto"``, ``gains=None`` and the contact made concrete.
+    """``options`` with its controller, gains, weights and contact made concrete.
 
     ``"auto"`` becomes the controller it stands for on the trajectory's biped (``biped`` where
     the caller has it loaded; `replay.control.default_controller`), None the gains of that
-    controller (`ReplayOptions.gains`), and a None ``timestep`` or ``contact_timeconst`` the
-    model's (``biped``'s where given: it carries the options' contact already).
+    controller (`ReplayOptions.gains`), None weights `replay.wbc.default_weights`, and a None
+    ``timestep`` or ``contact_timeconst`` the model's (``biped``'s where given: it carries the
+    options' contact already).
     """
     controller, gains = options.controller, options.gains
+    weights = default_weights() if options.wbc_weights is None else options.wbc_weights
     if biped is None and (
         controller == "auto" or options.timestep is None or options.contact_timeconst is None
     ):
@@ -485,11 +497,11 @@ def resolved(
         options.timestep,
         options.contact_timeconst,
     )
-    if same and gains is options.gains:
+    if same and gains is options.gains and weights is options.wbc_weights:
         return options
     return dataclasses.replace(
         options, controller=controller, gains=gains, timestep=timestep,
-        contact_timeconst=timeconst,
+        contact_timeconst=timeconst, wbc_weights=weights,
     )  # fmt: skip
 
 
@@ -517,7 +529,10 @@ def simulate(trajectory: GaitTrajectory, options: ReplayOptions) -> Simulated:
     initial_state(trajectory, biped, data, pert)
     own = pert is None or (pert.mass_scale == 1.0 and pert.inertia_scale == 1.0)
     view = None if own else SingleBackend(nominal.model, mujoco.MjData(nominal.model))
-    control = ControlSet(nominal, options.gains, mu=mu, controller=options.controller)
+    control = ControlSet(
+        nominal, options.gains, mu=mu, controller=options.controller,
+        wbc_weights=options.wbc_weights,
+    )  # fmt: skip
     engine = Engine(
         trajectory,
         options,

@@ -125,8 +125,8 @@ def inverse_jacobian(ptrs, qacc_d, qfrc_d, qacc, eps, r0, jac_t):  # noqa: D417
 
 @numba.njit(cache=True)
 def whole_body_torques(  # noqa: D417
-    ptrs, qacc_d, qfrc_d, qpos, qvel, qr, vr, ar, kp, kd, weight, un, eps, tol, max_newton,
-    fd_step, bplus, lo, hi, plan, frc, out,
+    ptrs, qacc_d, qfrc_d, qpos, qvel, qr, vr, ar, ur, kp, kd, weight, w_ctrl, un, eps, tol,
+    max_newton, fd_step, bplus, lo, hi, plan, frc, out,
 ):  # fmt: skip
     """`replay.wbc.SoftWholeBody`'s controls where no actuator bound enters its programme.
 
@@ -139,11 +139,15 @@ def whole_body_torques(  # noqa: D417
     and the controls ``out = bplus @ frc`` clipped to ``lo``/``hi``. ``plan`` (nv,) and ``frc``
     (nv,) receive the plan and ``qfrc_inverse`` at it.
 
+    With ``w_ctrl`` > 0 and reference torques ``ur`` (nu,) that are not all zero, the objective
+    also has ``w_ctrl |u(d) − ur|²``, ``u(d) = B⁺ (r0 + G d)`` (`_with_reference_torques`: every
+    column of ``G`` by forward differences, the same probes in the unactuated directions).
+
     Returns (largest unactuated residual, 1 if ``G_U W⁻¹ G_Uᵀ`` was singular (``d = 0``),
     1 if a control was clipped).
     """
     m, d = ptrs[0], ptrs[1]
-    nv, k, nu = qvel.size, un.size, out.size
+    nv, k = qvel.size, un.size
     r0 = np.empty(nv)
     probe = np.empty(nv)
     fp = np.empty(nv)
@@ -155,6 +159,14 @@ def whole_body_torques(  # noqa: D417
         plan[i] = ar[i] + kd * (vr[i] - qvel[i]) + kp * (qr[i] - qpos[i])
         hinv[i] = 1.0 / (weight[i] + 1e-9)  # strictly convex where a weight is zero
     _qfrc(m, d, qacc_d, qfrc_d, plan, r0)
+    if w_ctrl > 0.0 and np.any(ur != 0.0):  # the reference has torques: the dense programme
+        singular = _with_reference_torques(
+            m, d, qacc_d, qfrc_d, plan, r0, ur, weight, w_ctrl, un, eps, bplus
+        )  # fmt: skip
+        residual = newton_unactuated(
+            ptrs, qacc_d, qfrc_d, plan, un, tol, max_newton, fd_step, frc
+        )  # fmt: skip
+        return residual, singular, _controls(bplus, frc, lo, hi, out)
     _unactuated_columns(m, d, qacc_d, qfrc_d, plan, r0, un, eps, probe, fp, col)
     for a in range(k):
         lam[a] = r0[un[a]]
@@ -175,31 +187,136 @@ def whole_body_torques(  # noqa: D417
     residual = newton_unactuated(
         ptrs, qacc_d, qfrc_d, plan, un, tol, max_newton, fd_step, frc
     )  # fmt: skip
+    return residual, singular, _controls(bplus, frc, lo, hi, out)
+
+
+@numba.njit(cache=True)
+def _controls(bplus, frc, lo, hi, out) -> int:
+    """``out`` = ``bplus @ frc`` clipped to ``lo``/``hi``; returns 1 if a control was clipped."""
     clipped = 0
-    for r in range(nu):
+    for r in range(out.size):
         acc = 0.0
-        for i in range(nv):
+        for i in range(frc.size):
             acc += bplus[r, i] * frc[i]
         c = min(max(acc, lo[r]), hi[r]) if acc == acc else acc
         clipped = 1 if c != acc else clipped
         out[r] = c
-    return residual, singular, clipped
+    return clipped
 
 
 @numba.njit(cache=True)
-def soft_law(scratch, xr, nq, phase_index, args, out, stats) -> int:  # noqa: D417
+def _with_reference_torques(m, d, qacc_d, qfrc_d, plan, r0, ur, weight, w_ctrl, un, eps, bplus):
+    """`whole_body_torques`' step with the reference torques' term, added to ``plan``.
+
+    ``min d'Wd + w_ctrl |B⁺(r0 + G d) − ur|²`` s.t. ``r0_U + G_U d = 0``: with ``A = B⁺G``,
+    ``H = W + w_ctrl AᵀA`` and ``l = w_ctrl Aᵀ(B⁺r0 − ur)``, ``d = −H⁻¹(l + G_Uᵀλ)`` and
+    ``(G_U H⁻¹ G_Uᵀ) λ = r0_U − G_U H⁻¹ l``. ``G``'s column j is the forward difference in
+    ``qacc_j`` (its rows ``G_U`` the same probes as `_unactuated_columns` by symmetry). Returns 1
+    if a system was singular (then ``plan`` is left at the desired accelerations), else 0.
+    """
+    nv, k, nu = plan.size, un.size, ur.size
+    dofs = np.arange(nv)
+    probe, fp = np.empty(nv), np.empty(nv)
+    cols = np.empty((nv, nv))  # cols[j, i] = d qfrc_i / d qacc_j = G[i, j]
+    _unactuated_columns(m, d, qacc_d, qfrc_d, plan, r0, dofs, eps, probe, fp, cols)
+    a = np.zeros((nu, nv))  # A = B⁺ G
+    miss = np.zeros(nu)  # B⁺ r0 − ur
+    for r in range(nu):
+        for i in range(nv):
+            b = bplus[r, i]
+            if b != 0.0:
+                miss[r] += b * r0[i]
+                for j in range(nv):
+                    a[r, j] += b * cols[j, i]
+        miss[r] -= ur[r]
+    h = np.zeros((nv, nv))
+    rhs = np.zeros((nv, k + 1))  # [G_Uᵀ | l]
+    for i in range(nv):
+        h[i, i] = weight[i] + 1e-9  # strictly convex where a weight is zero
+        for j in range(nv):
+            acc = 0.0
+            for r in range(nu):
+                acc += a[r, i] * a[r, j]
+            h[i, j] += w_ctrl * acc
+        for c in range(k):
+            rhs[i, c] = cols[un[c], i]
+        acc = 0.0
+        for r in range(nu):
+            acc += a[r, i] * miss[r]
+        rhs[i, k] = w_ctrl * acc
+    if not _solve_many(h, rhs):  # rhs = H⁻¹ [G_Uᵀ | l]
+        return 1
+    s = np.empty((k, k))
+    lam = np.empty(k)
+    for c in range(k):
+        acc = 0.0
+        for i in range(nv):
+            acc += cols[un[c], i] * rhs[i, k]
+        lam[c] = r0[un[c]] - acc
+        for e in range(k):
+            acc = 0.0
+            for i in range(nv):
+                acc += cols[un[c], i] * rhs[i, e]
+            s[c, e] = acc
+    if not _solve_small(s, lam):
+        return 1
+    for i in range(nv):
+        acc = rhs[i, k]
+        for c in range(k):
+            acc += rhs[i, c] * lam[c]
+        plan[i] -= acc
+    return 0
+
+
+@numba.njit(cache=True)
+def _solve_many(a: np.ndarray, b: np.ndarray) -> bool:
+    """Solves ``a x = b`` for every column of ``b`` (n, m) in place, by partial pivoting."""
+    n, m = b.shape
+    for c in range(n):
+        p = c
+        big = abs(a[c, c])
+        for r in range(c + 1, n):
+            if abs(a[r, c]) > big:
+                big, p = abs(a[r, c]), r
+        if not big > 0.0:
+            return False
+        if p != c:
+            for j in range(n):
+                a[c, j], a[p, j] = a[p, j], a[c, j]
+            for j in range(m):
+                b[c, j], b[p, j] = b[p, j], b[c, j]
+        for r in range(c + 1, n):
+            f = a[r, c] / a[c, c]
+            if f != 0.0:
+                for j in range(c, n):
+                    a[r, j] -= f * a[c, j]
+                for j in range(m):
+                    b[r, j] -= f * b[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(m):
+            s = b[c, j]
+            for i in range(c + 1, n):
+                s -= a[c, i] * b[i, j]
+            b[c, j] = s / a[c, c]
+    return True
+
+
+@numba.njit(cache=True)
+def soft_law(scratch, xr, ur, nq, phase_index, args, out, stats) -> int:  # noqa: D417
     """`whole_body_torques` as a law of `replay.quiet_kernels.quiet_whole_body_steps`.
 
-    ``args`` = (qacc, qfrc_inverse, qpos, qvel views of the scratch data, K_p, K_d, weights,
-    unactuated dofs, G's step, Newton's tolerance, iterations and step, B⁺, lo, hi, plan,
-    frc). ``stats`` accumulates calls, singular programmes, clipped calls, the largest
-    residual. Returns 1 if a control was clipped, else 0.
+    ``xr`` is the reference row (qpos, qvel, qacc) and ``ur`` its torques; ``args`` = (qacc,
+    qfrc_inverse, qpos, qvel views of the scratch data, K_p, K_d, weights, the reference
+    torques' weight, unactuated dofs, G's step, Newton's tolerance, iterations and step, B⁺,
+    lo, hi, plan, frc). ``stats`` accumulates calls, singular programmes, clipped calls, the
+    largest residual. Returns 1 if a control was clipped, else 0.
     """
-    s_qacc, s_qfrc, s_qpos, s_qvel, kp, kd, weight, un, eps, tol, max_newton, fd_step = args[:12]
-    bplus, lo, hi, plan, frc = args[12:]
+    s_qacc, s_qfrc, s_qpos, s_qvel, kp, kd, weight, w_ctrl, un, eps, tol = args[:11]
+    max_newton, fd_step, bplus, lo, hi, plan, frc = args[11:]
     residual, singular, clip = whole_body_torques(
-        scratch, s_qacc, s_qfrc, s_qpos, s_qvel, xr[:nq], xr[nq : 2 * nq], xr[2 * nq :], kp, kd,
-        weight, un, eps, tol, max_newton, fd_step, bplus, lo, hi, plan, frc, out,
+        scratch, s_qacc, s_qfrc, s_qpos, s_qvel, xr[:nq], xr[nq : 2 * nq], xr[2 * nq :], ur,
+        kp, kd, weight, w_ctrl, un, eps, tol, max_newton, fd_step, bplus, lo, hi, plan, frc,
+        out,
     )  # fmt: skip
     stats[0] += 1.0
     stats[1] += singular

@@ -64,6 +64,14 @@ class WbcWeights:
         f_min: least normal force of a held contact point, N.
         hold: weight of the held points' stabilised accelerations in `SoftWholeBody`'s
             objective, (m/s^2)^-2 (the rigid QP holds them as equalities).
+        ctrl_ref: weight of the controls' distance to the reference's own torques in
+            `SoftWholeBody`'s objective, (N*m)^-2, where the reference has torques. Off (0)
+            by default, by measurement (kaddar9; the card's "The stance foot's centre of
+            pressure"): of the 109 consistent committed optima 72 hold every check without
+            it, and 73, 72, 73, 79, 75, 71, 72 with 3e-4 ... 3e-3, verdicts near a tolerance
+            moving both ways; at 1e-3 the gait-margins experiment's re-optimised gaits hold
+            less (22 of the 30 then failing optima against 34 of 37 without it: four 1.8 m/s
+            gaits that hold without it fail with it).
     """
 
     joints: float = 1.0
@@ -75,6 +83,7 @@ class WbcWeights:
     contact_kd: float = 20.0
     f_min: float = 1.0
     hold: float = 0.0
+    ctrl_ref: float = 0.0
 
 
 def default_weights() -> WbcWeights:
@@ -134,6 +143,11 @@ class ContactAnchors:
                 rows @ data.qvel
             )
         return jac, jdq, acc
+
+
+def _has_torques(ctrl_ref: np.ndarray | None) -> bool:
+    """Whether a reference sample gives torques (a gait imported without them has zeros)."""
+    return ctrl_ref is not None and bool(np.any(np.asarray(ctrl_ref) != 0.0))
 
 
 class _WholeBody:
@@ -346,6 +360,15 @@ class SoftWholeBody(_WholeBody):
     instead of ``mjd_inverseFD``'s 11). Otherwise DAQP solves it over ``mjd_inverseFD``'s
     Jacobian. The two agree to 1e-7 (tested); the single replay then takes its quiet passes
     in one compiled loop (`replay.quiet`).
+
+    With `WbcWeights.ctrl_ref` > 0 (opt-in, `replay.ReplayOptions.wbc_weights`) and a reference
+    that gives torques, the objective also pulls the controls toward them, ``ctrl_ref |u(q̈) −
+    u_ref|²`` with ``u(q̈) = B⁺ qfrc_inverse(q̈)`` linearised: the tracking alone leaves free
+    how a flat foot's load is shared between heel and toe, which the gait's own torques carry
+    (measured on the kaddar9 active optimum at 2 m/s: the stance ankle's torque 4-6 N·m from
+    the reference's over most of the single support, the toe lifting). The programme is then
+    dense and needs every column of ``G`` (11 forward differences for kaddar9 instead of 3;
+    still in closed form and compiled).
     """
 
     def __init__(
@@ -367,6 +390,7 @@ class SoftWholeBody(_WholeBody):
         self.closed_form = not lim.any() and self.weights.hold == 0
         self.g_step = _G_STEP
         self.buffers = (np.empty(biped.nv), np.empty(biped.nv), np.empty(biped.nu))
+        self._no_ctrl = np.zeros(biped.nu)  # no reference torques: no such term
         self._sense = np.concatenate(
             [np.full(self.unact.size, _EQUALITY), np.zeros(int(lim.sum()))]
         ).astype(c_int)
@@ -376,6 +400,13 @@ class SoftWholeBody(_WholeBody):
         """Controller calls whose controls were clipped to ``ctrlrange``."""
         return self.exact.clipped_steps
 
+    def torques(self, model: mujoco.MjModel, data: mujoco.MjData, reference, phase) -> np.ndarray:
+        """`replay.control.Controller`: the controls at the reference sample and phase."""
+        return self(
+            data, reference.qpos, reference.qvel, reference.qacc, tuple(phase.contacts),
+            ctrl_ref=reference.ctrl,
+        )  # fmt: skip
+
     def __call__(
         self,
         data: mujoco.MjData,
@@ -383,11 +414,16 @@ class SoftWholeBody(_WholeBody):
         qvel_ref: np.ndarray,
         qacc_ref: np.ndarray,
         contacts: tuple[str, ...] = (),
+        ctrl_ref: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Returns the actuator controls (nu,) at the state in ``data`` (position, velocity)."""
+        """Returns the actuator controls (nu,) at the state in ``data`` (position, velocity).
+
+        ``ctrl_ref`` (nu,): the reference's torques at the sample, pulled toward with weight
+        `WbcWeights.ctrl_ref` (None, or all zeros: a gait without torques, no such term).
+        """
         w, nv = self.weights, self.biped.nv
         if self.closed_form:
-            return self._fast(data, qpos_ref, qvel_ref, qacc_ref)
+            return self._fast(data, qpos_ref, qvel_ref, qacc_ref, ctrl_ref)
         des = self._desired(data, qpos_ref, qvel_ref, qacc_ref)
         # r0 = qfrc_inverse(des) and G = its forward differences, in MuJoCo (mjd_inverseFD)
         r0, g_t = np.empty(nv), np.empty((nv, nv))
@@ -405,6 +441,11 @@ class SoftWholeBody(_WholeBody):
             miss = jac @ des + jdq - acc
             H += w.hold * jac.T @ jac
             lin += w.hold * jac.T @ miss
+        if w.ctrl_ref > 0 and _has_torques(ctrl_ref):  # w |B⁺(r0 + G d) − u_ref|²
+            bplus = self.exact.bplus
+            A = bplus @ G
+            H += w.ctrl_ref * A.T @ A
+            lin += w.ctrl_ref * A.T @ (bplus @ r0 - np.asarray(ctrl_ref, float))
         lim = self.limited
         t0 = r0[self.act] * self.inv_gear
         rows = np.vstack([G[self.unact], (G[self.act] * self.inv_gear[:, None])[lim]])
@@ -434,15 +475,16 @@ class SoftWholeBody(_WholeBody):
         ex.clipped_steps += int(stats[2])
         ex.worst_residual = max(ex.worst_residual, float(stats[3]))
 
-    def _fast(self, data, qpos_ref, qvel_ref, qacc_ref) -> np.ndarray:
+    def _fast(self, data, qpos_ref, qvel_ref, qacc_ref, ctrl_ref) -> np.ndarray:
         """`__call__` in one compiled call (`replay.soft_kernels.whole_body_torques`)."""
         ex, g = self.exact, self.gains
+        ur = self._no_ctrl if ctrl_ref is None else np.asarray(ctrl_ref, float)
         residual, singular, clipped = soft_kernels.whole_body_torques(
             np.array([self.biped.model._address, data._address], np.intp), data.qacc,
-            data.qfrc_inverse, data.qpos, data.qvel, qpos_ref, qvel_ref, qacc_ref,
-            float(g.kp), float(g.kd), self.tracking_weight, self.unact, _G_STEP,
-            soft_contact.TOL, soft_contact.MAX_NEWTON, soft_contact.FD_STEP, ex.bplus, ex.lo,
-            ex.hi, *self.buffers,
+            data.qfrc_inverse, data.qpos, data.qvel, qpos_ref, qvel_ref, qacc_ref, ur,
+            float(g.kp), float(g.kd), self.tracking_weight, float(self.weights.ctrl_ref),
+            self.unact, _G_STEP, soft_contact.TOL, soft_contact.MAX_NEWTON, soft_contact.FD_STEP,
+            ex.bplus, ex.lo, ex.hi, *self.buffers,
         )  # fmt: skip
         self.calls += 1
         self.infeasible_steps += singular

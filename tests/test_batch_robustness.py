@@ -144,14 +144,21 @@ def test_contact_sets_the_vectorised_controller_does_not_cover_run_per_copy():
     assert copy.fell == single.fell and copy.failure == single.failure
 
 
-def test_a_footed_batch_copy_under_wbc_soft_is_its_single_replay_bit_for_bit(committed_optimum):
+@pytest.mark.parametrize("ctrl_ref", [None, 1e-3])
+def test_a_footed_batch_copy_under_wbc_soft_is_its_single_replay_bit_for_bit(
+    committed_optimum, ctrl_ref
+):
     """The default controller on flat feet in a batch (every pass in Python, `mujoco.batch`)
-    against the single replay (its quiet passes in the compiled loop of `replay.quiet`)."""
+    against the single replay (its quiet passes in the compiled loop of `replay.quiet`), also
+    with the pull toward the reference's torques (`replay.wbc.WbcWeights.ctrl_ref`)."""
+    from replay.wbc import WbcWeights
+
+    weights = None if ctrl_ref is None else WbcWeights(ctrl_ref=ctrl_ref)
     traj = committed_optimum("active", 0.6)
     perts = [None, Perturbation(qpos_noise=0.003, qvel_noise=0.01, seed=5)]
-    run = replay_batch(traj, perts, steps=1, record=[0, 1])
+    run = replay_batch(traj, perts, steps=1, record=[0, 1], wbc_weights=weights)
     for p, copy in zip(perts, run.copies, strict=True):
-        single = replay.replay(traj, steps=1, perturbation=p)
+        single = replay.replay(traj, steps=1, perturbation=p, wbc_weights=weights)
         assert single.report()["options"]["controller"] == "wbc-soft"  # auto on flat feet
         assert _same_states(single, copy), p
         assert copy.steps_completed == single.steps_completed == 1

@@ -245,3 +245,61 @@ def test_the_active_set_solve_is_daqps_on_random_programmes(seed):
     assert np.sum(g @ ref > gb - 1e-7) >= 1  # some inequality holds at its bound
     np.testing.assert_allclose(x, ref, rtol=1e-6, atol=1e-6)
     assert np.max(np.abs(a @ x - b)) < 1e-10 and np.all(g @ x <= gb + 1e-9)
+
+
+@pytest.mark.parametrize(("name", "variant", "held"), CASES[1:], ids=lambda c: str(c))
+def test_the_reference_torques_term_in_closed_form_is_the_programme_solved_by_daqp(
+    name, variant, held
+):
+    """`WbcWeights.ctrl_ref`'s term ``w |u(d) − u_ref|²`` makes the programme dense: its
+    compiled solve (every column of G by forward differences) gives DAQP's solution; reference
+    torques that are all zero (a gait without torques) leave the controls as without them."""
+    from replay.wbc import SoftWholeBody
+
+    biped = models.load_model(name, **variant)
+    data, qr, vr, ar = _state(biped, 5)
+    data.qpos[biped.joint_index("rootz")] -= 0.002  # loaded soft contacts
+    mujoco.mj_forward(biped.model, data)
+    plain = SoftWholeBody(biped)(data, qr, vr, ar, held)
+    u_ref = plain + np.linspace(-5.0, 5.0, biped.nu)
+    for w in (1e-3, 1e-1):
+        weights = dataclasses.replace(default_weights(), ctrl_ref=w)
+        fast, slow = SoftWholeBody(biped, weights=weights), SoftWholeBody(biped, weights=weights)
+        assert fast.closed_form
+        slow.closed_form = False
+        a = fast(data, qr, vr, ar, held, ctrl_ref=u_ref)
+        b = slow(data, qr, vr, ar, held, ctrl_ref=u_ref)
+        assert np.allclose(a, b, rtol=1e-7, atol=1e-6)
+        assert not np.allclose(a, plain, atol=1e-3)  # the term acts
+        assert fast.exact.worst_residual < 1e-9
+    none = SoftWholeBody(biped)(data, qr, vr, ar, held, ctrl_ref=np.zeros(biped.nu))
+    assert np.array_equal(none, plain)
+
+
+def test_the_reference_torques_term_brings_a_replays_torques_to_the_gaits(committed_optimum):
+    """Over a replayed step of a committed optimum, ``wbc-soft``'s controls are nearer the
+    gait's own torques with `WbcWeights.ctrl_ref` (an option, `ReplayOptions.wbc_weights`)
+    than without it; the result's options give the weights used."""
+    import replay
+    from replay.wbc import WbcWeights
+
+    gait = committed_optimum("active", 0.6)
+
+    def distance(weights) -> tuple[float, dict]:
+        opts = replay.ReplayOptions(steps=1, controller="wbc-soft", wbc_weights=weights)
+        res = replay.replay(gait, options=opts)
+        u_ref = np.stack([np.interp(res.t, gait.t, u) for u in gait.ctrl.T], axis=1)
+        return float(np.mean(np.abs(res.ctrl - u_ref))), res.report()["options"]["wbc_weights"]
+
+    (off, used_off), (on, used_on) = distance(None), distance(WbcWeights(ctrl_ref=1e-3))
+    assert used_off == dataclasses.asdict(default_weights()) and used_off["ctrl_ref"] == 0.0
+    assert used_on["ctrl_ref"] == 1e-3
+    assert on < 0.95 * off, (on, off)  # 4.30 against 4.66 N*m when written
+
+
+def test_bad_whole_body_weights_are_refused():
+    import replay
+    from gaitsim.errors import TrajectoryError
+
+    with pytest.raises(TrajectoryError, match=r"^wbc_weights must be a replay.wbc.WbcWeights"):
+        replay.ReplayOptions(wbc_weights={"ctrl_ref": 1e-3})
