@@ -32,7 +32,13 @@ __all__ = [
 @numba.njit(cache=True)
 def _solve_small(a: np.ndarray, b: np.ndarray) -> bool:
     """Solves ``a x = b`` in place (x in ``b``) by partial pivoting; False when singular."""
-    n = b.size
+    return _solve_many(a, b.reshape((b.size, 1)))
+
+
+@numba.njit(cache=True)
+def _solve_many(a: np.ndarray, b: np.ndarray) -> bool:
+    """Solves ``a x = b`` for every column of ``b`` (n, m) in place, by partial pivoting."""
+    n, m = b.shape
     for c in range(n):
         p = c
         big = abs(a[c, c])
@@ -44,18 +50,21 @@ def _solve_small(a: np.ndarray, b: np.ndarray) -> bool:
         if p != c:
             for j in range(n):
                 a[c, j], a[p, j] = a[p, j], a[c, j]
-            b[c], b[p] = b[p], b[c]
+            for j in range(m):
+                b[c, j], b[p, j] = b[p, j], b[c, j]
         for r in range(c + 1, n):
             f = a[r, c] / a[c, c]
             if f != 0.0:
                 for j in range(c, n):
                     a[r, j] -= f * a[c, j]
-                b[r] -= f * b[c]
+                for j in range(m):
+                    b[r, j] -= f * b[c, j]
     for c in range(n - 1, -1, -1):
-        s = b[c]
-        for j in range(c + 1, n):
-            s -= a[c, j] * b[j]
-        b[c] = s / a[c, c]
+        for j in range(m):
+            s = b[c, j]
+            for i in range(c + 1, n):
+                s -= a[c, i] * b[i, j]
+            b[c, j] = s / a[c, c]
     return True
 
 

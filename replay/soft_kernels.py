@@ -18,7 +18,7 @@ import numba
 import numpy as np
 
 from gaitsim import mjc
-from replay.kernels import _solve_small
+from replay.kernels import _solve_many, _solve_small
 
 __all__ = ["inverse_jacobian", "newton_unactuated", "soft_law", "whole_body_torques"]
 
@@ -266,39 +266,6 @@ def _with_reference_torques(m, d, qacc_d, qfrc_d, plan, r0, ur, weight, w_ctrl, 
             acc += rhs[i, c] * lam[c]
         plan[i] -= acc
     return 0
-
-
-@numba.njit(cache=True)
-def _solve_many(a: np.ndarray, b: np.ndarray) -> bool:
-    """Solves ``a x = b`` for every column of ``b`` (n, m) in place, by partial pivoting."""
-    n, m = b.shape
-    for c in range(n):
-        p = c
-        big = abs(a[c, c])
-        for r in range(c + 1, n):
-            if abs(a[r, c]) > big:
-                big, p = abs(a[r, c]), r
-        if not big > 0.0:
-            return False
-        if p != c:
-            for j in range(n):
-                a[c, j], a[p, j] = a[p, j], a[c, j]
-            for j in range(m):
-                b[c, j], b[p, j] = b[p, j], b[c, j]
-        for r in range(c + 1, n):
-            f = a[r, c] / a[c, c]
-            if f != 0.0:
-                for j in range(c, n):
-                    a[r, j] -= f * a[c, j]
-                for j in range(m):
-                    b[r, j] -= f * b[c, j]
-    for c in range(n - 1, -1, -1):
-        for j in range(m):
-            s = b[c, j]
-            for i in range(c + 1, n):
-                s -= a[c, i] * b[i, j]
-            b[c, j] = s / a[c, c]
-    return True
 
 
 @numba.njit(cache=True)
