@@ -277,9 +277,7 @@ class ReplayResult:
                     "reanchor": self.options.reanchor,
                     "timestep": self.options.timestep,
                     "contact_timeconst": self.options.contact_timeconst,
-                    "wbc_weights": None
-                    if self.options.wbc_weights is None
-                    else dataclasses.asdict(self.options.wbc_weights),
+                    "wbc_weights": dataclasses.asdict(self.options.wbc_weights),
                 },
                 "steps_completed": self.steps_completed,
                 "fell": self.fell,

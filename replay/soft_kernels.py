@@ -37,11 +37,11 @@ def _qfrc(m, d, qacc_d, qfrc_d, qacc, out) -> None:
 
 
 @numba.njit(cache=True)
-def _unactuated_columns(m, d, qacc_d, qfrc_d, qacc, base, un, step, probe, fp, cols) -> None:
-    """The Jacobian's columns in the unactuated directions by forward differences.
+def _columns(m, d, qacc_d, qfrc_d, qacc, base, un, step, probe, fp, cols) -> None:
+    """The Jacobian's columns in the directions ``un`` by forward differences.
 
     ``cols[c, i] = (qfrc_inverse_i(qacc + step e_un[c]) − base_i) / step``, ``base`` being
-    ``qfrc_inverse`` at ``qacc``.
+    ``qfrc_inverse`` at ``qacc`` (the unactuated directions, or every one).
     """
     for c in range(un.size):
         for i in range(qacc.size):
@@ -79,7 +79,7 @@ def newton_unactuated(ptrs, qacc_d, qfrc_d, qacc, un, tol, max_newton, fd_step, 
     for _ in range(max_newton):
         if size < tol:
             break
-        _unactuated_columns(m, d, qacc_d, qfrc_d, qacc, frc, un, fd_step, probe, frc_p, cols)
+        _columns(m, d, qacc_d, qfrc_d, qacc, frc, un, fd_step, probe, frc_p, cols)
         for j in range(k):
             for i in range(k):
                 jac[i, j] = cols[j, un[i]]
@@ -149,15 +149,8 @@ def whole_body_torques(  # noqa: D417
     m, d = ptrs[0], ptrs[1]
     nv, k = qvel.size, un.size
     r0 = np.empty(nv)
-    probe = np.empty(nv)
-    fp = np.empty(nv)
-    col = np.empty((k, nv))  # col[c, i] = d qfrc_i / d qacc_un[c] = G_U[c, i]
-    hinv = np.empty(nv)
-    s = np.empty((k, k))
-    lam = np.empty(k)
     for i in range(nv):
         plan[i] = ar[i] + kd * (vr[i] - qvel[i]) + kp * (qr[i] - qpos[i])
-        hinv[i] = 1.0 / (weight[i] + 1e-9)  # strictly convex where a weight is zero
     _qfrc(m, d, qacc_d, qfrc_d, plan, r0)
     if w_ctrl > 0.0 and np.any(ur != 0.0):  # the reference has torques: the dense programme
         singular = _with_reference_torques(
@@ -167,7 +160,15 @@ def whole_body_torques(  # noqa: D417
             ptrs, qacc_d, qfrc_d, plan, un, tol, max_newton, fd_step, frc
         )  # fmt: skip
         return residual, singular, _controls(bplus, frc, lo, hi, out)
-    _unactuated_columns(m, d, qacc_d, qfrc_d, plan, r0, un, eps, probe, fp, col)
+    probe = np.empty(nv)
+    fp = np.empty(nv)
+    col = np.empty((k, nv))  # col[c, i] = d qfrc_i / d qacc_un[c] = G_U[c, i]
+    hinv = np.empty(nv)
+    s = np.empty((k, k))
+    lam = np.empty(k)
+    for i in range(nv):
+        hinv[i] = 1.0 / (weight[i] + 1e-9)  # strictly convex where a weight is zero
+    _columns(m, d, qacc_d, qfrc_d, plan, r0, un, eps, probe, fp, col)
     for a in range(k):
         lam[a] = r0[un[a]]
         for b in range(k):
@@ -211,14 +212,14 @@ def _with_reference_torques(m, d, qacc_d, qfrc_d, plan, r0, ur, weight, w_ctrl, 
     ``min d'Wd + w_ctrl |B⁺(r0 + G d) − ur|²`` s.t. ``r0_U + G_U d = 0``: with ``A = B⁺G``,
     ``H = W + w_ctrl AᵀA`` and ``l = w_ctrl Aᵀ(B⁺r0 − ur)``, ``d = −H⁻¹(l + G_Uᵀλ)`` and
     ``(G_U H⁻¹ G_Uᵀ) λ = r0_U − G_U H⁻¹ l``. ``G``'s column j is the forward difference in
-    ``qacc_j`` (its rows ``G_U`` the same probes as `_unactuated_columns` by symmetry). Returns 1
+    ``qacc_j`` (its rows ``G_U`` the closed form's probes, by symmetry). Returns 1
     if a system was singular (then ``plan`` is left at the desired accelerations), else 0.
     """
     nv, k, nu = plan.size, un.size, ur.size
     dofs = np.arange(nv)
     probe, fp = np.empty(nv), np.empty(nv)
     cols = np.empty((nv, nv))  # cols[j, i] = d qfrc_i / d qacc_j = G[i, j]
-    _unactuated_columns(m, d, qacc_d, qfrc_d, plan, r0, dofs, eps, probe, fp, cols)
+    _columns(m, d, qacc_d, qfrc_d, plan, r0, dofs, eps, probe, fp, cols)
     a = np.zeros((nu, nv))  # A = B⁺ G
     miss = np.zeros(nu)  # B⁺ r0 − ur
     for r in range(nu):

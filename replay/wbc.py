@@ -66,12 +66,12 @@ class WbcWeights:
             objective, (m/s^2)^-2 (the rigid QP holds them as equalities).
         ctrl_ref: weight of the controls' distance to the reference's own torques in
             `SoftWholeBody`'s objective, (N*m)^-2, where the reference has torques. Off (0)
-            by default, by measurement (kaddar9; the card's "The stance foot's centre of
-            pressure"): of the 109 consistent committed optima 72 hold every check without
-            it, and 73, 72, 73, 79, 75, 71, 72 with 3e-4 ... 3e-3, verdicts near a tolerance
-            moving both ways; at 1e-3 the gait-margins experiment's re-optimised gaits hold
-            less (22 of the 30 then failing optima against 34 of 37 without it: four 1.8 m/s
-            gaits that hold without it fail with it).
+            by default, by measurement (kaddar9; the card's "Active 2.0 and 2.1 m/s"): of the
+            109 consistent committed optima 72 hold every check without it, and 73, 72, 73,
+            79, 75, 71, 72 with 3e-4 ... 3e-3, verdicts near a tolerance moving both ways; at
+            1e-3 the gait-margins experiment's re-optimised gaits hold less (22 of the 30 then
+            failing optima against 34 of 37 without it: four 1.8 m/s gaits that hold without
+            it fail with it).
     """
 
     joints: float = 1.0
