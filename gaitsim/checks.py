@@ -30,6 +30,7 @@ __all__ = [
     "limits",
     "model_limits",
     "no_slip",
+    "slip_path",
     "summarize",
     "takeoff",
     "tracking",
@@ -340,6 +341,40 @@ def model_limits(
     ]
 
 
+#: a loaded point is at its friction cone when |F_t| >= this fraction of mu F_n (MuJoCo saturates
+#: a sliding contact's force on the cone, so within 2 % of it means sliding)
+AT_CONE = 0.98
+
+
+def slip_path(
+    tangential_position: np.ndarray,
+    force: np.ndarray,
+    *,
+    mu: float,
+    force_tol: float = 1e-3,
+) -> tuple[float, float, float]:
+    """How a held point moved on its way to its worst drift: (inside, at_cone, unloaded), m.
+
+    The path ``sum |x_i - x_(i-1)|`` up to the sample of largest ``|x - x_0|`` is split by the
+    force on the point at the start of each interval (``force`` (N, 2): tangential, normal):
+    unloaded (normal <= ``force_tol``, the point has bounced off), at the friction cone
+    (``|F_t| >= AT_CONE * mu * F_n``: Coulomb sliding) or inside it. A soft contact moves inside
+    its cone too: MuJoCo's friction rows damp a point's tangential velocity only at the rate
+    b = 2 / (d_max * solref[0]) (about v * solref[0] / 2 of travel), whatever mu.
+    """
+    x = np.asarray(tangential_position, float)
+    f = np.asarray(force, float)
+    if x.size < 2:
+        return 0.0, 0.0, 0.0
+    w = int(np.argmax(np.abs(x - x[0])))
+    dx = np.abs(np.diff(x[: w + 1]))
+    ft, fn = np.abs(f[:w, 0]), f[:w, 1]
+    unloaded = fn <= force_tol
+    cone = ~unloaded & (ft >= AT_CONE * mu * fn)
+    inside = ~unloaded & ~cone
+    return float(dx[inside].sum()), float(dx[cone].sum()), float(dx[unloaded].sum())
+
+
 def no_slip(
     t: np.ndarray,
     tangential_position: np.ndarray,
@@ -348,13 +383,28 @@ def no_slip(
     source: str = "simulation",
     step: int | None = None,
     contact: str = "",
+    force: np.ndarray | None = None,
+    mu: float | None = None,
 ) -> CheckResult:
-    """Drift of a held contact point along the floor stays below ``tol``, m."""
+    """Drift of a held contact point along the floor stays below ``tol``, m.
+
+    With the point's ``force`` ((N, 2): tangential, normal) and ``mu``, a failing result's
+    detail splits the point's path to its worst drift (`slip_path`): inside the friction cone
+    (soft-contact creep), at the cone (sliding), unloaded (bounced off).
+    """
     x = np.asarray(tangential_position, float)
     drift = np.abs(x - x[0]) if x.size else x
-    return _result(
+    res = _result(
         "no_slip", source, step, tol - drift, t, 0.0, "m", worst_series=drift, detail=contact
     )
+    if res.passed or force is None or mu is None:
+        return res
+    inside, cone, unloaded = (1e3 * v for v in slip_path(x, force, mu=mu))
+    detail = (
+        f"{contact}: its path to the worst drift {inside:.2f} mm inside the friction cone,"
+        f" {cone:.2f} at the cone, {unloaded:.2f} unloaded"
+    )
+    return dataclasses.replace(res, detail=detail)
 
 
 def tracking(

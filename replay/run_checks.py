@@ -69,7 +69,15 @@ def simulation_checks(
             for site in stance:
                 x = res.contact_points[site][a:b, 0]
                 out.append(
-                    checks.no_slip(ts[settle], x[settle], tol=_SLIP_TOL, step=k, contact=site)
+                    checks.no_slip(
+                        ts[settle],
+                        x[settle],
+                        tol=_SLIP_TOL,
+                        step=k,
+                        contact=site,
+                        force=res.point_forces[site][a:b][settle],
+                        mu=mu,
+                    )
                 )
             for side in sides:
                 foot = biped.contact_sites[side]
