@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Sequence
 from typing import Any
 
@@ -31,6 +32,7 @@ __all__ = [
     "model_limits",
     "no_slip",
     "slip_path",
+    "slip_split",
     "summarize",
     "takeoff",
     "tracking",
@@ -400,11 +402,24 @@ def no_slip(
     if res.passed or force is None or mu is None:
         return res
     inside, cone, unloaded = (1e3 * v for v in slip_path(x, force, mu=mu))
-    detail = (
-        f"{contact}: its path to the worst drift {inside:.2f} mm inside the friction cone,"
-        f" {cone:.2f} at the cone, {unloaded:.2f} unloaded"
-    )
+    detail = _SLIP_DETAIL.format(contact=contact, inside=inside, cone=cone, unloaded=unloaded)
     return dataclasses.replace(res, detail=detail)
+
+
+_SLIP_DETAIL = (
+    "{contact}: its path to the worst drift {inside:.2f} mm inside the friction cone,"
+    " {cone:.2f} at the cone, {unloaded:.2f} unloaded"
+)
+_SLIP_SPLIT = re.compile(
+    r": its path to the worst drift (\d+\.\d+) mm inside the friction cone,"
+    r" (\d+\.\d+) at the cone, (\d+\.\d+) unloaded"
+)
+
+
+def slip_split(detail: str) -> tuple[float, float, float] | None:
+    """The (inside, at_cone, unloaded) path, mm, of a failing `no_slip`'s detail; None if none."""
+    found = _SLIP_SPLIT.search(detail)
+    return None if found is None else tuple(float(v) for v in found.groups())  # type: ignore[return-value]
 
 
 def tracking(

@@ -151,7 +151,9 @@ class Cause:
         explanation: one line for a human.
         ended: how the run ended early ("" when it completed its steps).
         ended_kind: the class of ``ended`` (`FAILURE_CLASSES`), "" when it did not.
-        note: what turned the class into ``torque_limit`` (the first saturated torque), or "".
+        note: what turned the class into ``torque_limit`` (the first saturated torque); for a
+            ``slip``, where most of the point's path went (inside the friction cone, at it, or
+            unloaded) and what that means; or "".
         gait_margin: where a failing quantity has no margin in the reference itself (a missed
             take-off whose reference leaves at 0 m/s, an impact impulse on its bound), or "":
             what to change in the gait.
@@ -224,6 +226,26 @@ def _saturation(result: Any, until: float | None) -> str:
     return f"torque of {name} at its limit {result.ctrl[i, j]:.4g} N*m at t = {result.t[i]:.3f} s"
 
 
+# where a slipping point's path went (`gaitsim.checks.slip_path`), and what that means
+_SLIP_PARTS = (
+    ("inside the friction cone", "MuJoCo's soft-friction creep, which mu does not change"),
+    ("at the friction cone", "sliding: the run asks more friction than mu"),
+    ("while unloaded", "the point bounced off the floor"),
+)
+
+
+def _slip_note(detail: str) -> str:
+    """``most of its path inside the friction cone (9.91 of 11.70 mm): ...``, or ""."""
+    split = checks.slip_split(detail)
+    total = 0.0 if split is None else sum(split)
+    if split is None or total <= 0.0:
+        return ""
+    j = max(range(3), key=lambda k: split[k])
+    share = "most" if split[j] > 0.5 * total else "the largest part"
+    where, meaning = _SLIP_PARTS[j]
+    return f"{share} of its path {where} ({split[j]:.2f} of {total:.2f} mm): {meaning}"
+
+
 # a reference quantity this close to its bound has no margin (m/s; N*s)
 _NO_MARGIN = {"takeoff": 1e-3, "impulsive_unilateral": 1e-3, "impulsive_friction": 1e-3}
 
@@ -244,6 +266,8 @@ def simulation_cause(result: Any) -> Cause | None:
     if kind in _SATURATES:
         note = _saturation(result, None if first.time is None else float(first.time))
         kind = "torque_limit" if note else kind
+    elif kind == "slip":
+        note = _slip_note(first.detail)
     quantity = Quantity.of(first)
     ended = result.failure if result.fell else ""
     why = f"{CAUSES[kind]}" + (f" ({note})" if note else "") + f"; first failing: {quantity.text()}"

@@ -19,7 +19,7 @@ states exist: `gaitsim validate` starts them before its replay, which runs on on
 video then renders at ~63 frames/s against ~55 with processes started for it (demo, 640x480,
 2 cores; `gaitsim bench --only validate`: ``render_fps``, ``render_fps_cold``). On 2 cores a
 frame costs ~26 ms of CPU in Mesa (a third of it the floor's reflection, which renders the scene
-twice) and ~5 ms in x264: the two render processes and the encoder fill both cores.
+twice) and ~2.7 ms in x264: the two render processes and the encoder fill both cores.
 
 Headless rendering needs an OpenGL context without a display. MuJoCo picks its GL backend from
 ``MUJOCO_GL`` when ``mujoco`` is first imported, and ``import gaitsim`` already imports it, so the
@@ -363,19 +363,23 @@ def start_renderers(
 
 
 def _encoder_args(width: int, height: int, workers: int) -> dict:
-    """The H.264 settings: x264's ``superfast`` preset at a quantiser 2 finer than mediapy's.
+    """The H.264 settings: x264's ``ultrafast`` preset at qp 16 up to 640x480, else ``superfast``.
 
     mediapy's default (preset ``medium``, qp 20 up to 640x480, else 28) spends 16 ms of CPU per
-    640x480 frame, as much as half a frame's rendering; ``superfast`` at qp 18 spends 5 ms and
-    keeps the video as close to its frames (PSNR 41.7 dB against 41.6 dB on the demo), in a file
-    about 1.5 times larger (0.9 MB for the demo's 5 s). x264 gets the cores the ``workers``
-    render processes leave (at least one): its frame threads on cores that render cost CPU
-    (0.4 ms a frame on 2 cores) and decode to the same frames.
+    640x480 frame, as much as half a frame's rendering. On the demo's 150 frames (2 cores,
+    three runs each): ``superfast`` at qp 18 spends 4.3-5.1 ms a frame for a PSNR of 41.51 dB
+    against the rendered frames (0.89 MB); ``ultrafast`` at qp 16 spends 2.6-2.8 ms for 41.57 dB
+    (2.31 MB): the same closeness to the frames for half the encoder's CPU, in a file 2.6 times
+    larger (``ultrafast`` at qp 18: 41.00 dB). Above 640x480 (not measured so) ``superfast`` at
+    qp 26. x264 gets the cores the ``workers`` render processes leave (at least one): its frame
+    threads on cores that render cost CPU (0.4 ms a frame on 2 cores) and decode to the same
+    frames.
     """
     threads = max(1, (os.cpu_count() or 1) - workers)
+    small = width * height <= 640 * 480
     return {
-        "qp": 18 if width * height <= 640 * 480 else 26,
-        "ffmpeg_args": ["-preset", "superfast", "-threads", str(threads)],
+        "qp": 16 if small else 26,
+        "ffmpeg_args": ["-preset", "ultrafast" if small else "superfast", "-threads", str(threads)],
     }
 
 

@@ -144,6 +144,8 @@ def test_active_2_1_double_support_drift_under_feedforward_is_creep_inside_the_c
         assert c.worst > 0.01
         inside, at_cone, unloaded = (float(v) for v in _mm(c.detail))
         assert inside > 0.8 * (inside + at_cone + unloaded) and at_cone == 0.0
+    note = res.verdict().cause.note  # the verdict names it: the contact's creep, not friction
+    assert note.startswith("most of its path inside the friction cone") and "creep" in note
 
 
 def _mm(detail: str) -> list[str]:

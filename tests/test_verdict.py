@@ -191,7 +191,8 @@ def test_an_optimised_kaddar9_gait_failing_in_simulation_names_its_first_failing
     if v.reference_passed:  # the optimiser's gait holds under rigid contact
         assert v.cause is v.simulation_cause
         assert v.line().startswith("verdict: the gait is consistent; the simulation failed under")
-        assert f": {v.cause.kind} (first failing: simulation:{first.name}" in v.line()
+        note = f" ({v.cause.note})" if v.cause.note else ""  # a slip's: where its path went
+        assert f": {v.cause.kind}{note} (first failing: simulation:{first.name}" in v.line()
     else:
         assert v.cause.kind == "reference"
     if res.fell:  # no push margin for a gait that does not survive unpushed
@@ -250,3 +251,31 @@ def test_validate_push_margin_in_the_report_the_line_and_json(ballistic_gait, tm
             options=replay.ReplayOptions(steps=1, reset="pulse"),
             push_margin=True,
         )
+
+
+@pytest.mark.parametrize(
+    ("split", "note"),
+    [
+        ((9.91, 0.0, 1.79), "most of its path inside the friction cone (9.91 of 11.70 mm)"),
+        ((0.0, 1.31, 1.0), "most of its path at the friction cone (1.31 of 2.31 mm)"),
+        ((0.97, 0.0, 1.62), "most of its path while unloaded (1.62 of 2.59 mm)"),
+        ((0.77, 0.89, 0.38), "the largest part of its path at the friction cone (0.89 of 2.04"),
+    ],
+)
+def test_a_slip_says_where_its_point_moved(replay_10, split, note):
+    """The `no_slip` detail's split (`gaitsim.checks.slip_path`) becomes the cause's note and
+    the verdict line's: creep inside the cone, sliding at it, or a point that bounced off."""
+    t, x = np.arange(3) * 1e-3, np.array([0.0, split[0] + split[1], sum(split)]) * 1e-3
+    f = np.array([[1.0, 100.0] if split[0] else [0.7, 1.0], [0.7, 1.0], [0.0, 0.0]])
+    bad = checks.no_slip(t, x, tol=2e-4, contact="left_heel", force=f, mu=0.7)
+    detail = bad.detail.replace(bad.detail.split(": ", 1)[1], "")  # the site, then the split
+    detail += (
+        f"its path to the worst drift {split[0]:.2f} mm inside the friction cone,"
+        f" {split[1]:.2f} at the cone, {split[2]:.2f} unloaded"
+    )
+    assert checks.slip_split(detail) == split
+    v = _with(replay_10, [_check("no_slip", detail=detail)]).verdict()
+    assert v.cause.kind == "slip" and v.cause.note.startswith(note)
+    assert f"slip ({v.cause.note})" in v.line() and note in v.cause.explanation
+    assert checks.slip_split("left_heel") is None
+    assert _with(replay_10, [_check("no_slip", detail="left_heel")]).verdict().cause.note == ""
