@@ -66,19 +66,10 @@ def simulation_checks(
                 on = {"source": src, "step": k, "tol": _FORCE_TOL, "contact": f"{side} foot"}
                 out.append(checks.unilateral(ts[settle], f[settle, 1], **on))
                 out.append(checks.friction_cone(ts[settle], f[settle], mu=mu, **on))
-            for site in stance:
-                x = res.contact_points[site][a:b, 0]
-                out.append(
-                    checks.no_slip(
-                        ts[settle],
-                        x[settle],
-                        tol=_SLIP_TOL,
-                        step=k,
-                        contact=site,
-                        force=res.point_forces[site][a:b][settle],
-                        mu=mu,
-                    )
-                )
+            for site in stance:  # the point's force splits a slip's path (`checks.slip_path`)
+                x = res.contact_points[site][a:b, 0][settle]
+                held = {"step": k, "contact": site, "force": res.point_forces[site][a:b][settle]}
+                out.append(checks.no_slip(ts[settle], x, tol=_SLIP_TOL, mu=mu, **held))
             for side in sides:
                 foot = biped.contact_sites[side]
                 if side in biped.zmp_feet and set(foot) <= set(stance):  # flat: Kaddar (14)
