@@ -348,6 +348,17 @@ def model_limits(
 AT_CONE = 0.98
 
 
+#: a failing `no_slip`'s detail with its path split, and how `slip_split` reads it back
+_SLIP_DETAIL = (
+    "{contact}: its path to the worst drift {inside:.2f} mm inside the friction cone,"
+    " {cone:.2f} at the cone, {unloaded:.2f} unloaded"
+)
+_SLIP_SPLIT = re.compile(
+    r": its path to the worst drift (\d+\.\d+) mm inside the friction cone,"
+    r" (\d+\.\d+) at the cone, (\d+\.\d+) unloaded"
+)
+
+
 def slip_path(
     tangential_position: np.ndarray,
     force: np.ndarray,
@@ -361,8 +372,8 @@ def slip_path(
     force on the point at the start of each interval (``force`` (N, 2): tangential, normal):
     unloaded (normal <= ``force_tol``, the point has bounced off), at the friction cone
     (``|F_t| >= AT_CONE * mu * F_n``: Coulomb sliding) or inside it. A soft contact moves inside
-    its cone too: MuJoCo's friction rows damp a point's tangential velocity only at the rate
-    b = 2 / (d_max * solref[0]) (about v * solref[0] / 2 of travel), whatever mu.
+    its cone too: MuJoCo's friction rows damp a point's tangential velocity v only at the rate
+    2 / solref[0], so it travels about v (solref[0] / 2 - timestep) whatever mu.
     """
     x = np.asarray(tangential_position, float)
     f = np.asarray(force, float)
@@ -406,20 +417,13 @@ def no_slip(
     return dataclasses.replace(res, detail=detail)
 
 
-_SLIP_DETAIL = (
-    "{contact}: its path to the worst drift {inside:.2f} mm inside the friction cone,"
-    " {cone:.2f} at the cone, {unloaded:.2f} unloaded"
-)
-_SLIP_SPLIT = re.compile(
-    r": its path to the worst drift (\d+\.\d+) mm inside the friction cone,"
-    r" (\d+\.\d+) at the cone, (\d+\.\d+) unloaded"
-)
-
-
 def slip_split(detail: str) -> tuple[float, float, float] | None:
     """The (inside, at_cone, unloaded) path, mm, of a failing `no_slip`'s detail; None if none."""
     found = _SLIP_SPLIT.search(detail)
-    return None if found is None else tuple(float(v) for v in found.groups())  # type: ignore[return-value]
+    if found is None:
+        return None
+    inside, cone, unloaded = (float(v) for v in found.groups())
+    return inside, cone, unloaded
 
 
 def tracking(
