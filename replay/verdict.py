@@ -237,9 +237,9 @@ _SLIP_PARTS = (
 def _slip_note(detail: str) -> str:
     """``most of its path inside the friction cone (9.91 of 11.70 mm): ...``, or ""."""
     split = checks.slip_split(detail)
-    total = 0.0 if split is None else sum(split)
-    if split is None or total <= 0.0:
+    if split is None or sum(split) <= 0.0:
         return ""
+    total = sum(split)
     j = max(range(3), key=lambda k: split[k])
     share = "most" if split[j] > 0.5 * total else "the largest part"
     where, meaning = _SLIP_PARTS[j]

@@ -142,14 +142,7 @@ def test_active_2_1_double_support_drift_under_feedforward_is_creep_inside_the_c
     for site in ("left_heel", "right_toe"):
         c = ds[site]
         assert c.worst > 0.01
-        inside, at_cone, unloaded = (float(v) for v in _mm(c.detail))
+        inside, at_cone, unloaded = checks.slip_split(c.detail)
         assert inside > 0.8 * (inside + at_cone + unloaded) and at_cone == 0.0
     note = res.verdict().cause.note  # the verdict names it: the contact's creep, not friction
     assert note.startswith("most of its path inside the friction cone") and "creep" in note
-
-
-def _mm(detail: str) -> list[str]:
-    """The three millimetre figures of a failing no_slip's detail."""
-    import re
-
-    return re.findall(r"(\d+\.\d+)", detail)

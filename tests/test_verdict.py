@@ -265,12 +265,8 @@ def test_validate_push_margin_in_the_report_the_line_and_json(ballistic_gait, tm
 def test_a_slip_says_where_its_point_moved(replay_10, split, note):
     """The `no_slip` detail's split (`gaitsim.checks.slip_path`) becomes the cause's note and
     the verdict line's: creep inside the cone, sliding at it, or a point that bounced off."""
-    t, x = np.arange(3) * 1e-3, np.array([0.0, split[0] + split[1], sum(split)]) * 1e-3
-    f = np.array([[1.0, 100.0] if split[0] else [0.7, 1.0], [0.7, 1.0], [0.0, 0.0]])
-    bad = checks.no_slip(t, x, tol=2e-4, contact="left_heel", force=f, mu=0.7)
-    detail = bad.detail.replace(bad.detail.split(": ", 1)[1], "")  # the site, then the split
-    detail += (
-        f"its path to the worst drift {split[0]:.2f} mm inside the friction cone,"
+    detail = (  # a failing no_slip's detail (`gaitsim.checks.no_slip`)
+        f"left_heel: its path to the worst drift {split[0]:.2f} mm inside the friction cone,"
         f" {split[1]:.2f} at the cone, {split[2]:.2f} unloaded"
     )
     assert checks.slip_split(detail) == split
