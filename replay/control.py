@@ -197,6 +197,15 @@ def control_group(
     Returns:
         ``(qpos_ref (n, nq), ctrl (n, nu), clipped (n,), contact set of each copy)``.
     """
+    if st.phase is not None and shift is None and (view is None or own[g].all()):
+        contacts = tuple(st.phase.contacts)
+        first = controls[g[0]]
+        if fresh.all() and first.select(Phase(contacts, st.row)) is None:
+            # one compiled pass over the copies' own fields (the arithmetic of the path below)
+            x, ctrl, clip = first.fast.pass_torques(
+                fields, g, tau, st.kernel_reference(first.fast.no_row), contacts[0], *bounds
+            )
+            return x[:, : st.ref.qpos.shape[1]], ctrl, clip, [contacts] * g.size
     kin = _kinematics(fields, g, view, own)
     qr, vr, ar, ur = st.lookup(kin.qpos, tau)
     if shift is not None:  # the reference moved to the actual foothold (`Engine.shift`)

@@ -299,7 +299,7 @@ class BatchComputedTorque:
         where[rows, self._m_cols] = np.arange(m.nM)
         where[self._m_cols, rows] = np.arange(m.nM)
         self._where = where
-        self._no_row = np.zeros(biped.nv)
+        self.no_row = np.zeros(biped.nv)  # the kernels' phase row under the time clock (unread)
         # the dofs that move each body (its own and its ancestors'), for the Jacobians
         self._chain = np.zeros((m.nbody, m.nv), bool)
         for b in range(1, m.nbody):
@@ -363,6 +363,48 @@ class BatchComputedTorque:
         )  # (n, 2, chain)
         return jac, _dot(djac, kin.qvel[:, None, chain])
 
+    def kernel_args(self, site: str) -> tuple:
+        """The law's arguments of the compiled kernels for one contact ``site``.
+
+        ``(where, act, unact, chain, site id, body, root, kp, kd)``, as `replay.kernels.
+        point_foot_pass` and `replay.kernels.quiet_steps` take them.
+        """
+        sid, body, root, chain = self._site_info[site]
+        return (
+            self._where, self.act, self.unact, chain, sid, body, root, float(self.gains.kp),
+            float(self.gains.kd),
+        )  # fmt: skip
+
+    def pass_torques(
+        self,
+        fields: dict,
+        ids: np.ndarray,
+        tau: np.ndarray,
+        reference: tuple,
+        site: str,
+        lo: np.ndarray,
+        hi: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One pass of the copies ``ids`` of (n_all, ...) ``fields``, read in place.
+
+        ``reference`` is `replay.steps.StepInfo.kernel_reference`'s tuple; ``lo``/``hi`` every
+        copy's torque bounds (n_all, nu). Returns ``(x, ctrl, clipped)``: the reference rows
+        (n, 3 nq) (qpos | qvel | qacc), the clipped torques (n, nu) and which copies were
+        clipped, as `replay.kernels.point_foot_pass` (the arithmetic of `__call__`, then
+        ``np.clip``).
+        """
+        n, nu = ids.size, self.act.size
+        x = np.empty((n, reference[0].shape[1]))
+        u = np.empty((n, reference[1].shape[1]))
+        raw, out = np.empty((n, nu)), np.empty((n, nu))
+        clipped = np.zeros(n, np.int64)
+        kernels.point_foot_pass(
+            ids, tau, *(fields[f] for f in KINEMATIC_FIELDS[2:]), fields["qpos"],
+            fields["qvel"], *reference, *self.kernel_args(site), lo, hi, x, u,
+            raw, out, clipped,
+        )  # fmt: skip
+        return x, out, clipped
+
     def __call__(
         self,
         kin: Kinematics,
@@ -385,7 +427,7 @@ class BatchComputedTorque:
         n = kin.qpos.shape[0]
         out = np.empty((n, self.act.size))
         phase = phase_row is not None
-        row = np.asarray(phase_row, float) if phase else self._no_row
+        row = np.asarray(phase_row, float) if phase else self.no_row
         kernels.single_support_torques(
             kin.M, kin.qfrc_bias, kin.qfrc_passive, kin.cdof, kin.cdof_dot, kin.cvel,
             kin.subtree_com, kin.site_xpos, kin.qpos, kin.qvel,

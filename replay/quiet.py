@@ -87,14 +87,8 @@ class QuietStepping:
                 cs = engine.controls[0]
                 if cs.select(Phase(contacts, st.row)) is None:
                     fast = cs.fast
-                    sid, body, root, chain = fast._site_info[contacts[0]]
-                    phase = st.row is not None
-                    args = (None, [contacts], (
-                        st.table, st._ctrl, st.t_rel, st.s_ref if phase else st.t_rel,
-                        st.row if phase else fast._no_row, phase, fast._where, fast.act,
-                        fast.unact, chain, sid, body, root, float(fast.gains.kp),
-                        float(fast.gains.kd),
-                    ))  # fmt: skip
+                    reference = st.kernel_reference(fast.no_row)
+                    args = (None, [contacts], (*reference, *fast.kernel_args(contacts[0])))
             self._steps[kk] = args
         return self._steps[kk]
 

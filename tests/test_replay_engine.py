@@ -109,6 +109,43 @@ def test_compiled_controller_equals_a_dense_kkt_solve(ballistic_gait):
         assert all(np.array_equal(row, ctrl) for row in many)
 
 
+@pytest.mark.parametrize("clock", ["auto", "time"])
+def test_the_fused_pass_is_the_kernel_then_np_clip_bit_for_bit(ballistic_gait, clock):
+    """`BatchComputedTorque.pass_torques` reads the copies in place and gives each the bits of
+    the reference lookup, the kernel and ``np.clip`` on the gathered copies (the path it
+    replaces), clipped copies, a singular one (NaN) and every other copy included."""
+    traj = ballistic_gait.trajectory
+    biped = models.load_model(traj.model, **traj.variant)
+    fast = BatchComputedTorque(biped)
+    st = StepInfo.make(traj, 0, biped, clock)
+    assert (st.row is not None) == (clock == "auto")
+    rng = np.random.default_rng(11)
+    n = 7
+    rows = [dynamics.state(biped, traj.qpos[i] + rng.normal(0, 0.02, biped.nv), traj.qvel[i])
+            for i in rng.integers(10, 400, n)]  # fmt: skip
+    kin = [Kinematics.from_data(d) for d in rows]
+    fields = {f: np.concatenate([getattr(k, f) for k in kin]) for f in vars(kin[0])}
+    fields["M"][5] = 0.0  # a singular system: NaN torques, counted as clipped as np.clip's
+    lo = np.full((n, biped.nu), -30.0)
+    hi = np.full((n, biped.nu), 30.0)
+    lo[1], hi[1] = -1e4, 1e4  # copy 1's bounds are every copy's own (n_all rows)
+    ids = np.array([1, 2, 4, 5, 6])
+    tau = np.linspace(0.01, 0.9 * st.duration, ids.size)
+    x, ctrl, clipped = fast.pass_torques(
+        fields, ids, tau, st.kernel_reference(fast.no_row), "left_tip", lo, hi
+    )
+    gathered = Kinematics.from_arrays(fields, ids)
+    qr, vr, ar, _ = st.lookup(gathered.qpos, tau)
+    raw = fast(gathered, qr, vr, ar, ("left_tip",), phase_row=st.row)
+    want = np.clip(raw, lo[ids], hi[ids])
+    assert np.array_equal(x[:, : biped.nq], qr)
+    assert np.array_equal(ctrl, want, equal_nan=True)
+    assert np.array_equal(clipped, np.any(want != raw, axis=1))
+    assert np.isnan(ctrl[3]).all() and clipped[3]  # copy 5
+    assert clipped.tolist()[0] == 0 and clipped.sum() > 1
+    assert np.isfinite(ctrl[[0, 1, 2, 4]]).all()
+
+
 def test_control_every_one_is_the_plain_replay_and_n_holds_the_torques(ballistic_gait):
     traj = ballistic_gait.trajectory
     plain = replay.replay(traj, steps=1)
