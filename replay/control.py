@@ -12,8 +12,9 @@ in by implementing it and being chosen in `ControlSet.select`. All of them share
 
 `control_group` computes the torques of many copies at once: where the contact set is point-foot
 single support it uses the compiled kernel over the stack (`replay.controller.
-BatchComputedTorque`), elsewhere each copy's `Controller` on a reused MjData of its controller's
-model.
+BatchComputedTorque`; a fresh pass of copies that read their own simulation is one compiled call
+over the backend's fields in place, `BatchComputedTorque.pass_torques`), elsewhere each copy's
+`Controller` on a reused MjData of its controller's model.
 """
 
 from __future__ import annotations
