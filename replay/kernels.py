@@ -70,6 +70,18 @@ def _solve_many(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True)
+def _row_coef(r, dof, nun, unact, where, m, nm, jac):
+    """Row ``r``'s coefficient of ``dof`` in `_copy_torques`' system.
+
+    M's unactuated row ``r``, or the contact Jacobian's row ``r - nun``.
+    """
+    if r < nun:
+        e = where[unact[r], dof]
+        return m[e] if e < nm else 0.0
+    return jac[r - nun, dof]
+
+
+@numba.njit(cache=True)
 def _copy_torques(
     i, ro, mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos, qvel,
     qr, vr, ar, where, act, unact, chain, sid, body, root, kp, kd, row, phase, out,
@@ -137,21 +149,11 @@ def _copy_torques(
         rhs_r = 0.0
         ad1 = 0.0
         for k in range(nu):
-            a = act[k]
-            if r < nun:
-                e = where[unact[r], a]
-                coef = m[e] if e < nm else 0.0
-            else:
-                coef = jac[r - nun, a]
+            coef = _row_coef(r, act[k], nun, unact, where, m, nm, jac)
             rhs_r += coef * p0[k]
             ad1 += coef * d1[k]
         for col in range(nun):
-            u = unact[col]
-            if r < nun:
-                e = where[unact[r], u]
-                coef = m[e] if e < nm else 0.0
-            else:
-                coef = jac[r - nun, u]
+            coef = _row_coef(r, unact[col], nun, unact, where, m, nm, jac)
             sys[r, col] = coef + (ad1 * w[col] if phase else 0.0)
         for col in range(2):
             sys[r, nun + col] = -jac[col, unact[r]] if r < nun else 0.0
@@ -180,6 +182,16 @@ def _copy_torques(
 
 
 @numba.njit(cache=True)
+def _work(nv, nu, nun):
+    """`_copy_torques`' work arrays: jac, h, p0, d1, w, qacc, sys, rhs."""
+    ns = nun + 2
+    return (
+        np.zeros((2, nv)), np.zeros(nv), np.zeros(nu), np.zeros(nu), np.zeros(nun), np.zeros(nv),
+        np.zeros((ns, ns)), np.zeros(ns),
+    )  # fmt: skip
+
+
+@numba.njit(cache=True)
 def single_support_torques(
     mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos, qvel,
     qr, vr, ar, where, act, unact, chain, sid, body, root, kp, kd, row, phase, out,
@@ -191,22 +203,12 @@ def single_support_torques(
     body; ``row`` the phase variable's row (used when ``phase``). A singular system gives NaN.
     """
     n = qpos.shape[0]
-    nv = qvel.shape[1]
-    nu, nun = act.size, unact.size
-    ns = nun + 2
-    jac = np.zeros((2, nv))
-    h = np.zeros(nv)
-    p0 = np.zeros(nu)
-    d1 = np.zeros(nu)
-    w = np.zeros(nun)
-    qacc = np.zeros(nv)
-    sys = np.zeros((ns, ns))
-    rhs = np.zeros(ns)
+    work = _work(qvel.shape[1], act.size, unact.size)
     for i in range(n):
         _copy_torques(
             i, i, mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos,
             qvel, qr, vr, ar, where, act, unact, chain, sid, body, root, kp, kd, row, phase,
-            out, jac, h, p0, d1, w, qacc, sys, rhs,
+            out, *work,
         )  # fmt: skip
 
 
@@ -267,17 +269,7 @@ def point_foot_pass(
     included, as ``out != raw``). The same scalar code as the two kernels, so the same bits.
     """
     nq = qpos.shape[1]
-    nv = qvel.shape[1]
-    nu, nun = act.size, unact.size
-    ns = nun + 2
-    jac = np.zeros((2, nv))
-    h = np.zeros(nv)
-    p0 = np.zeros(nu)
-    d1 = np.zeros(nu)
-    w = np.zeros(nun)
-    qacc = np.zeros(nv)
-    sys = np.zeros((ns, ns))
-    rhs = np.zeros(ns)
+    work = _work(qvel.shape[1], act.size, unact.size)
     qr, vr, ar = x[:, :nq], x[:, nq : 2 * nq], x[:, 2 * nq :]
     for j in range(ids.size):
         i = ids[j]
@@ -285,10 +277,10 @@ def point_foot_pass(
         _copy_torques(
             i, j, mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos,
             qvel, qr, vr, ar, where, act, unact, chain, sid, body, root, kp, kd, row, phase,
-            raw, jac, h, p0, d1, w, qacc, sys, rhs,
+            raw, *work,
         )  # fmt: skip
         differ = False
-        for k in range(nu):
+        for k in range(act.size):
             v = raw[j, k]
             c = min(max(v, lo[i, k]), hi[i, k]) if v == v else v
             out[j, k] = c
