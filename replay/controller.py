@@ -367,7 +367,7 @@ class BatchComputedTorque:
         """The law's arguments of the compiled kernels for one contact ``site``.
 
         ``(where, act, unact, chain, site id, body, root, kp, kd)``, as `replay.kernels.
-        point_foot_pass` and `replay.kernels.quiet_steps` take them.
+        single_support_torques` and `replay.kernels.quiet_steps` take them.
         """
         sid, body, root, chain = self._site_info[site]
         return (
@@ -389,21 +389,23 @@ class BatchComputedTorque:
 
         ``reference`` is `replay.steps.StepInfo.kernel_reference`'s tuple; ``lo``/``hi`` every
         copy's torque bounds (n_all, nu). Returns ``(x, ctrl, clipped)``: the reference rows
-        (n, 3 nq) (qpos | qvel | qacc), the clipped torques (n, nu) and which copies were
-        clipped, as `replay.kernels.point_foot_pass` (the arithmetic of `__call__`, then
-        ``np.clip``).
+        (n, 3 nq) (qpos | qvel | qacc), the torques clipped with ``np.clip`` (n, nu) and which
+        copies they clipped (n,). The arithmetic of `replay.steps.StepInfo.lookup`, `__call__`
+        and ``np.clip`` on the gathered copies, without gathering them.
         """
-        n, nu = ids.size, self.act.size
+        n, nq = ids.size, fields["qpos"].shape[1]
         x = np.empty((n, reference[0].shape[1]))
         u = np.empty((n, reference[1].shape[1]))
-        raw, out = np.empty((n, nu)), np.empty((n, nu))
-        clipped = np.zeros(n, np.int64)
-        kernels.point_foot_pass(
-            ids, tau, *(fields[f] for f in KINEMATIC_FIELDS[2:]), fields["qpos"],
-            fields["qvel"], *reference, *self.kernel_args(site), lo, hi, x, u,
-            raw, out, clipped,
+        kernels.reference_rows(*reference, ids, fields["qpos"], tau, x, u)
+        raw = np.empty((n, self.act.size))
+        kernels.single_support_torques(
+            ids, *(fields[f] for f in KINEMATIC_FIELDS[2:]), fields["qpos"], fields["qvel"],
+            np.ascontiguousarray(x[:, :nq]), np.ascontiguousarray(x[:, nq : 2 * nq]),
+            np.ascontiguousarray(x[:, 2 * nq :]), *self.kernel_args(site), reference[4],
+            reference[5], raw,
         )  # fmt: skip
-        return x, out, clipped
+        out = np.clip(raw, lo[ids], hi[ids])
+        return x, out, np.any(out != raw, axis=1)
 
     def __call__(
         self,
@@ -429,7 +431,7 @@ class BatchComputedTorque:
         phase = phase_row is not None
         row = np.asarray(phase_row, float) if phase else self.no_row
         kernels.single_support_torques(
-            kin.M, kin.qfrc_bias, kin.qfrc_passive, kin.cdof, kin.cdof_dot, kin.cvel,
+            np.arange(n), kin.M, kin.qfrc_bias, kin.qfrc_passive, kin.cdof, kin.cdof_dot, kin.cvel,
             kin.subtree_com, kin.site_xpos, kin.qpos, kin.qvel,
             np.ascontiguousarray(qpos_ref), np.ascontiguousarray(qvel_ref),
             np.ascontiguousarray(qacc_ref), self._where, self.act, self.unact, chain,

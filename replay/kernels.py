@@ -23,7 +23,6 @@ __all__ = [
     "QUIET_FULL",
     "pass_closes",
     "pass_opens",
-    "point_foot_pass",
     "quiet_steps",
     "reference_rows",
     "single_support_torques",
@@ -70,222 +69,160 @@ def _solve_many(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True)
-def _row_coef(r, dof, nun, unact, where, m, nm, jac):
-    """Row ``r``'s coefficient of ``dof`` in `_copy_torques`' system.
-
-    M's unactuated row ``r``, or the contact Jacobian's row ``r - nun``.
-    """
-    if r < nun:
-        e = where[unact[r], dof]
-        return m[e] if e < nm else 0.0
-    return jac[r - nun, dof]
-
-
-@numba.njit(cache=True)
-def _copy_torques(
-    i, ro, mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos, qvel,
+def single_support_torques(
+    ids, mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos, qvel,
     qr, vr, ar, where, act, unact, chain, sid, body, root, kp, kd, row, phase, out,
-    jac, h, p0, d1, w, qacc, sys, rhs,
 ):  # fmt: skip
-    """`single_support_torques` of one copy.
+    """Unclipped torques ``out`` (n, nu) of the copies ``ids`` (n,) of stacked state arrays.
 
-    Its state is row ``i`` of the state arrays, its reference and its torques row ``ro``; the
-    rest are work arrays, each entry the copy reads written for it first, so a copy's bits do
-    not depend on the copies before it.
+    Copy ``j``'s state is row ``ids[j]`` of the state arrays (``mvals`` to ``qvel``, which may
+    hold more copies: a backend's fields, read in place), its reference and torques row ``j``
+    of ``qr``, ``vr``, ``ar`` and ``out``. ``mvals`` is MuJoCo's CSR inertia ``MjData.M``
+    (n_all, nM); ``where`` (nv, nv) the CSR index of each dense entry (nM for a structural
+    zero); ``chain`` the dofs that move the contact site's body; ``row`` the phase variable's
+    row (used when ``phase``). A singular system gives NaN.
     """
+    n = ids.size
     nv = qvel.shape[1]
     nu, nun = act.size, unact.size
     nm = mvals.shape[1]
     ns = nun + 2
-    m = mvals[i]
-    o0 = site_xpos[i, sid, 0] - subtree_com[i, root, 0]
-    o1 = site_xpos[i, sid, 1] - subtree_com[i, root, 1]
-    o2 = site_xpos[i, sid, 2] - subtree_com[i, root, 2]
-    v = cvel[i, body]
-    t0 = v[3] - (o1 * v[2] - o2 * v[1])
-    t1 = v[4] - (o2 * v[0] - o0 * v[2])
-    t2 = v[5] - (o0 * v[1] - o1 * v[0])
-    jd0 = 0.0
-    jd1 = 0.0
-    for j in range(nv):
-        jac[0, j] = 0.0
-        jac[1, j] = 0.0
-        h[j] = bias[i, j] - passive[i, j]
-    for j in chain:
-        c = cdof[i, j]
-        cd = cdof_dot[i, j]
-        jac[0, j] = c[3] + (c[1] * o2 - c[2] * o1)
-        jac[1, j] = c[5] + (c[0] * o1 - c[1] * o0)
-        jd0 += (cd[3] + (cd[1] * o2 - cd[2] * o1) + (c[1] * t2 - c[2] * t1)) * qvel[i, j]
-        jd1 += (cd[5] + (cd[0] * o1 - cd[1] * o0) + (c[0] * t1 - c[1] * t0)) * qvel[i, j]
-    if not phase:
-        for k in range(nu):
-            a = act[k]
-            p0[k] = ar[ro, a] + kd * (vr[ro, a] - qvel[i, a]) + kp * (qr[ro, a] - qpos[i, a])
-    else:
-        sdr = 0.0
-        sddr = 0.0
-        sd = 0.0
+    jac = np.zeros((2, nv))
+    h = np.zeros(nv)
+    p0 = np.zeros(nu)
+    d1 = np.zeros(nu)
+    w = np.zeros(nun)
+    qacc = np.zeros(nv)
+    sys = np.zeros((ns, ns))
+    rhs = np.zeros(ns)
+    for o in range(n):
+        i = ids[o]
+        m = mvals[i]
+        o0 = site_xpos[i, sid, 0] - subtree_com[i, root, 0]
+        o1 = site_xpos[i, sid, 1] - subtree_com[i, root, 1]
+        o2 = site_xpos[i, sid, 2] - subtree_com[i, root, 2]
+        v = cvel[i, body]
+        t0 = v[3] - (o1 * v[2] - o2 * v[1])
+        t1 = v[4] - (o2 * v[0] - o0 * v[2])
+        t2 = v[5] - (o0 * v[1] - o1 * v[0])
+        jd0 = 0.0
+        jd1 = 0.0
         for j in range(nv):
-            if row[j] != 0.0:
-                sdr += vr[ro, j] * row[j]
-                sddr += ar[ro, j] * row[j]
-                sd += qvel[i, j] * row[j]
-        den = 1.0
-        ra = 0.0
-        for k in range(nu):
-            a = act[k]
-            d1[k] = vr[ro, a] / sdr
-            d2 = (ar[ro, a] - d1[k] * sddr) / sdr**2
-            p0[k] = d2 * sd**2 + kd * (d1[k] * sd - qvel[i, a]) + kp * (qr[ro, a] - qpos[i, a])
-            den -= d1[k] * row[a]
-            ra += p0[k] * row[a]
-        for k in range(nu):
-            p0[k] += d1[k] * (ra / den)
-        for col in range(nun):
-            w[col] = row[unact[col]] / den
-    # rows: the unactuated dofs' dynamics, then the two contact rows; unknowns qacc_u, lambda
-    for r in range(ns):
-        rhs_r = 0.0
-        ad1 = 0.0
-        for k in range(nu):
-            coef = _row_coef(r, act[k], nun, unact, where, m, nm, jac)
-            rhs_r += coef * p0[k]
-            ad1 += coef * d1[k]
-        for col in range(nun):
-            coef = _row_coef(r, unact[col], nun, unact, where, m, nm, jac)
-            sys[r, col] = coef + (ad1 * w[col] if phase else 0.0)
-        for col in range(2):
-            sys[r, nun + col] = -jac[col, unact[r]] if r < nun else 0.0
-        if r < nun:
-            rhs[r] = -h[unact[r]] - rhs_r
+            jac[0, j] = 0.0
+            jac[1, j] = 0.0
+            h[j] = bias[i, j] - passive[i, j]
+        for j in chain:
+            c = cdof[i, j]
+            cd = cdof_dot[i, j]
+            jac[0, j] = c[3] + (c[1] * o2 - c[2] * o1)
+            jac[1, j] = c[5] + (c[0] * o1 - c[1] * o0)
+            jd0 += (cd[3] + (cd[1] * o2 - cd[2] * o1) + (c[1] * t2 - c[2] * t1)) * qvel[i, j]
+            jd1 += (cd[5] + (cd[0] * o1 - cd[1] * o0) + (c[0] * t1 - c[1] * t0)) * qvel[i, j]
+        if not phase:
+            for k in range(nu):
+                a = act[k]
+                p0[k] = ar[o, a] + kd * (vr[o, a] - qvel[i, a]) + kp * (qr[o, a] - qpos[i, a])
         else:
-            rhs[r] = -(jd0 if r == nun else jd1) - rhs_r
-    if not _solve_small(sys, rhs):
+            sdr = 0.0
+            sddr = 0.0
+            sd = 0.0
+            for j in range(nv):
+                if row[j] != 0.0:
+                    sdr += vr[o, j] * row[j]
+                    sddr += ar[o, j] * row[j]
+                    sd += qvel[i, j] * row[j]
+            den = 1.0
+            ra = 0.0
+            for k in range(nu):
+                a = act[k]
+                d1[k] = vr[o, a] / sdr
+                d2 = (ar[o, a] - d1[k] * sddr) / sdr**2
+                p0[k] = d2 * sd**2 + kd * (d1[k] * sd - qvel[i, a]) + kp * (qr[o, a] - qpos[i, a])
+                den -= d1[k] * row[a]
+                ra += p0[k] * row[a]
+            for k in range(nu):
+                p0[k] += d1[k] * (ra / den)
+            for col in range(nun):
+                w[col] = row[unact[col]] / den
+        # rows: the unactuated dofs' dynamics, then the two contact rows; unknowns qacc_u, lambda
+        for r in range(ns):
+            rhs_r = 0.0
+            ad1 = 0.0
+            for k in range(nu):
+                a = act[k]
+                if r < nun:
+                    e = where[unact[r], a]
+                    coef = m[e] if e < nm else 0.0
+                else:
+                    coef = jac[r - nun, a]
+                rhs_r += coef * p0[k]
+                ad1 += coef * d1[k]
+            for col in range(nun):
+                u = unact[col]
+                if r < nun:
+                    e = where[unact[r], u]
+                    coef = m[e] if e < nm else 0.0
+                else:
+                    coef = jac[r - nun, u]
+                sys[r, col] = coef + (ad1 * w[col] if phase else 0.0)
+            for col in range(2):
+                sys[r, nun + col] = -jac[col, unact[r]] if r < nun else 0.0
+            if r < nun:
+                rhs[r] = -h[unact[r]] - rhs_r
+            else:
+                rhs[r] = -(jd0 if r == nun else jd1) - rhs_r
+        if not _solve_small(sys, rhs):
+            for k in range(nu):
+                out[o, k] = np.nan
+            continue
+        wu = 0.0
+        for col in range(nun):
+            qacc[unact[col]] = rhs[col]
+            wu += w[col] * rhs[col]
         for k in range(nu):
-            out[ro, k] = np.nan
-        return
-    wu = 0.0
-    for col in range(nun):
-        qacc[unact[col]] = rhs[col]
-        wu += w[col] * rhs[col]
-    for k in range(nu):
-        qacc[act[k]] = p0[k] + (d1[k] * wu if phase else 0.0)
-    for k in range(nu):
-        a = act[k]
-        s = h[a] - jac[0, a] * rhs[nun] - jac[1, a] * rhs[nun + 1]
-        for j in range(nv):
-            e = where[a, j]
-            if e < nm:
-                s += m[e] * qacc[j]
-        out[ro, k] = s
+            qacc[act[k]] = p0[k] + (d1[k] * wu if phase else 0.0)
+        for k in range(nu):
+            a = act[k]
+            s = h[a] - jac[0, a] * rhs[nun] - jac[1, a] * rhs[nun + 1]
+            for j in range(nv):
+                e = where[a, j]
+                if e < nm:
+                    s += m[e] * qacc[j]
+            out[o, k] = s
 
 
 @numba.njit(cache=True)
-def _work(nv, nu, nun):
-    """`_copy_torques`' work arrays: jac, h, p0, d1, w, qacc, sys, rhs."""
-    ns = nun + 2
-    return (
-        np.zeros((2, nv)), np.zeros(nv), np.zeros(nu), np.zeros(nu), np.zeros(nun), np.zeros(nv),
-        np.zeros((ns, ns)), np.zeros(ns),
-    )  # fmt: skip
-
-
-@numba.njit(cache=True)
-def single_support_torques(
-    mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos, qvel,
-    qr, vr, ar, where, act, unact, chain, sid, body, root, kp, kd, row, phase, out,
+def reference_rows(
+    table, ctrl, t_rel, s_ref, row, phase, ids, qpos, tau, out_x, out_u
 ):  # fmt: skip
-    """Unclipped torques ``out`` (n, nu) of copies stacked on the first axis.
-
-    ``mvals`` is MuJoCo's CSR inertia ``MjData.M`` (n, nM); ``where`` (nv, nv) the CSR index of
-    each dense entry (nM for a structural zero); ``chain`` the dofs that move the contact site's
-    body; ``row`` the phase variable's row (used when ``phase``). A singular system gives NaN.
-    """
-    n = qpos.shape[0]
-    work = _work(qvel.shape[1], act.size, unact.size)
-    for i in range(n):
-        _copy_torques(
-            i, i, mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos,
-            qvel, qr, vr, ar, where, act, unact, chain, sid, body, root, kp, kd, row, phase,
-            out, *work,
-        )  # fmt: skip
-
-
-@numba.njit(cache=True)
-def _reference_row(
-    table, ctrl, t_rel, s_ref, row, phase, qpos, i, tau, out_x, out_u, ro
-):  # fmt: skip
-    """`reference_rows` of one copy.
-
-    Its state is row ``i`` of ``qpos``, its time into the step ``tau``; its rows go into row
-    ``ro`` of the outputs.
-    """
-    last = t_rel.size - 1
-    if phase:
-        s = 0.0
-        for j in range(row.size):
-            if row[j] != 0.0:
-                s += qpos[i, j] * row[j]
-        tr = np.interp(s, s_ref, t_rel)
-    else:
-        tr = tau
-    tr = min(max(tr, 0.0), t_rel[last])
-    k = np.searchsorted(t_rel, tr) - 1
-    k = min(max(k, 0), last - 1)
-    w = (tr - t_rel[k]) / (t_rel[k + 1] - t_rel[k])
-    for j in range(table.shape[1]):
-        out_x[ro, j] = (1 - w) * table[k, j] + w * table[k + 1, j]
-    for j in range(ctrl.shape[1]):
-        out_u[ro, j] = (1 - w) * ctrl[k, j] + w * ctrl[k + 1, j]
-
-
-@numba.njit(cache=True)
-def reference_rows(table, ctrl, t_rel, s_ref, row, phase, qpos, tau, out_x, out_u):  # fmt: skip
     """The reference rows of ``table`` (qpos | qvel | qacc) and ``ctrl`` at each copy's clock.
 
-    The clock is ``tau`` (time into the step) or, with ``phase``, the reference time at which
-    the phase variable ``row . qpos`` takes its value (linear in the samples ``s_ref``); it is
-    clamped to the step, and each row is linear between the two samples around it (one bracket
-    for both tables).
+    Copy ``j`` of ``ids`` (n,) reads row ``ids[j]`` of ``qpos`` (which may hold more copies)
+    and ``tau[j]``, and gets row ``j`` of ``out_x`` and ``out_u``. The clock is ``tau`` (time
+    into the step) or, with ``phase``, the reference time at which the phase variable
+    ``row . qpos`` takes its value (linear in the samples ``s_ref``); it is clamped to the
+    step, and each row is linear between the two samples around it (one bracket for both
+    tables).
     """
-    for i in range(qpos.shape[0]):
-        _reference_row(table, ctrl, t_rel, s_ref, row, phase, qpos, i, tau[i], out_x, out_u, i)
-
-
-@numba.njit(cache=True)
-def point_foot_pass(
-    ids, tau, mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos, qvel,
-    table, ctrl_ref, t_rel, s_ref, row, phase, where, act, unact, chain, sid, body, root, kp,
-    kd, lo, hi, x, u, raw, out, clipped,
-):  # fmt: skip
-    """One engine pass of the copies ``ids`` under the point-foot computed torque, read in place.
-
-    The state arrays are every copy's (the backend's (n_all, ...) fields, not gathered); copy
-    ``ids[j]`` gets, in row ``j`` of the outputs, its reference at ``tau[j]`` into the step (``x``
-    (qpos | qvel | qacc), ``u``: `reference_rows`), its unclipped torques ``raw``
-    (`single_support_torques`), those clipped to its bounds ``lo``/``hi`` (n_all, nu) in ``out``
-    (as ``np.clip``: NaN stays NaN), and ``clipped[j]`` True where any of them differ (NaN
-    included, as ``out != raw``). The same scalar code as the two kernels, so the same bits.
-    """
-    nq = qpos.shape[1]
-    work = _work(qvel.shape[1], act.size, unact.size)
-    qr, vr, ar = x[:, :nq], x[:, nq : 2 * nq], x[:, 2 * nq :]
-    for j in range(ids.size):
-        i = ids[j]
-        _reference_row(table, ctrl_ref, t_rel, s_ref, row, phase, qpos, i, tau[j], x, u, j)
-        _copy_torques(
-            i, j, mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos,
-            qvel, qr, vr, ar, where, act, unact, chain, sid, body, root, kp, kd, row, phase,
-            raw, *work,
-        )  # fmt: skip
-        differ = False
-        for k in range(act.size):
-            v = raw[j, k]
-            c = min(max(v, lo[i, k]), hi[i, k]) if v == v else v
-            out[j, k] = c
-            differ = differ or c != v
-        clipped[j] = differ
+    last = t_rel.size - 1
+    for o in range(ids.size):
+        i = ids[o]
+        if phase:
+            s = 0.0
+            for j in range(row.size):
+                if row[j] != 0.0:
+                    s += qpos[i, j] * row[j]
+            tr = np.interp(s, s_ref, t_rel)
+        else:
+            tr = tau[o]
+        tr = min(max(tr, 0.0), t_rel[last])
+        k = np.searchsorted(t_rel, tr) - 1
+        k = min(max(k, 0), last - 1)
+        w = (tr - t_rel[k]) / (t_rel[k + 1] - t_rel[k])
+        for j in range(table.shape[1]):
+            out_x[o, j] = (1 - w) * table[k, j] + w * table[k + 1, j]
+        for j in range(ctrl.shape[1]):
+            out_u[o, j] = (1 - w) * ctrl[k, j] + w * ctrl[k + 1, j]
 
 
 #: why `quiet_steps` returned
@@ -372,18 +309,19 @@ def quiet_steps(
     m, d, hip, sig = ptrs[0], ptrs[1], ptrs[2], np.int32(ptrs[3])
     nq, nu = qpos.shape[1], data_ctrl.size
     absurd = window[3]
+    one = np.zeros(1, np.intp)  # the copy's row
     while True:
         size = count[3]
         if size == state.shape[0]:
             return QUIET_FULL
         if pass_opens(m, d, sig, state, size, window, site_xpos, hip, watch, watch_after, tau):
             return QUIET_EVENT
-        reference_rows(table, ctrl_ref, t_rel, s_ref, row, phase, qpos, tau, x, u)
+        reference_rows(table, ctrl_ref, t_rel, s_ref, row, phase, one, qpos, tau, x, u)
         fresh = every == 1 or count[0] % every == 0
         clipped = False
         if fresh:
             single_support_torques(
-                mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos,
+                one, mvals, bias, passive, cdof, cdof_dot, cvel, subtree_com, site_xpos, qpos,
                 qvel, x[:, :nq], x[:, nq : 2 * nq], x[:, 2 * nq :], where, act, unact, chain,
                 site, body, root, kp, kd, row, phase, raw,
             )  # fmt: skip

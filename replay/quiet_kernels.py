@@ -44,6 +44,7 @@ def quiet_whole_body_steps(
     nq, nu = qpos.shape[1], data_ctrl.size
     absurd = window[3]
     scratch = np.array([m, sd], np.intp)
+    one = np.zeros(1, np.intp)  # the copy's row
     while True:
         size = count[3]
         if size == state.shape[0]:
@@ -52,7 +53,7 @@ def quiet_whole_body_steps(
             m, d, sig, state, size, window, site_xpos, hip, watch, watch_after, tau
         ):  # fmt: skip
             return kernels.QUIET_EVENT
-        kernels.reference_rows(table, ctrl_ref, t_rel, s_ref, row, phase, qpos, tau, x, u)
+        kernels.reference_rows(table, ctrl_ref, t_rel, s_ref, row, phase, one, qpos, tau, x, u)
         if reanchor:
             x[0, x_index] += shift
         ph = 0

@@ -92,8 +92,9 @@ class StepInfo:
         x = np.empty((n, self.table.shape[1]))
         u = np.empty((n, self.ref.ctrl.shape[1]))
         kernels.reference_rows(
-            *self.kernel_reference(self.t_rel[:0]), qpos, np.asarray(tau, float), x, u
-        )
+            *self.kernel_reference(self.t_rel[:0]), np.arange(n), qpos, np.asarray(tau, float),
+            x, u,
+        )  # fmt: skip
         return x[:, :nq], x[:, nq : 2 * nq], x[:, 2 * nq :], u
 
     def kernel_reference(self, no_row: np.ndarray) -> tuple:
