@@ -12,9 +12,9 @@ in by implementing it and being chosen in `ControlSet.select`. All of them share
 
 `control_group` computes the torques of many copies at once: where the contact set is point-foot
 single support it uses the compiled kernel over the stack (`replay.controller.
-BatchComputedTorque`; a fresh pass of copies that read their own simulation is one compiled call
-over the backend's fields in place, `BatchComputedTorque.pass_torques`), elsewhere each copy's
-`Controller` on a reused MjData of its controller's model.
+BatchComputedTorque`; a fresh pass of copies that read their own simulation reads the backend's
+fields in place, `BatchComputedTorque.pass_torques`), elsewhere each copy's `Controller` on a
+reused MjData of its controller's model.
 """
 
 from __future__ import annotations
@@ -202,7 +202,7 @@ def control_group(
         contacts = tuple(st.phase.contacts)
         first = controls[g[0]]
         if fresh.all() and first.select(Phase(contacts, st.row)) is None:
-            # one compiled pass over the copies' own fields (the arithmetic of the path below)
+            # the compiled kernels over the copies' own fields (the arithmetic of the path below)
             x, ctrl, clip = first.fast.pass_torques(
                 fields, g, tau, st.kernel_reference(first.fast.no_row), contacts[0], *bounds
             )

@@ -110,7 +110,7 @@ def test_compiled_controller_equals_a_dense_kkt_solve(ballistic_gait):
 
 
 @pytest.mark.parametrize("clock", ["auto", "time"])
-def test_the_fused_pass_is_the_kernel_then_np_clip_bit_for_bit(ballistic_gait, clock):
+def test_the_in_place_pass_is_the_kernel_then_np_clip_bit_for_bit(ballistic_gait, clock):
     """`BatchComputedTorque.pass_torques` reads the copies in place and gives each the bits of
     the reference lookup, the kernel and ``np.clip`` on the gathered copies (the path it
     replaces), clipped copies, a singular one (NaN) and every other copy included."""
@@ -142,7 +142,7 @@ def test_the_fused_pass_is_the_kernel_then_np_clip_bit_for_bit(ballistic_gait, c
     assert np.array_equal(ctrl, want, equal_nan=True)
     assert np.array_equal(clipped, np.any(want != raw, axis=1))
     assert np.isnan(ctrl[3]).all() and clipped[3]  # copy 5
-    assert clipped.tolist()[0] == 0 and clipped.sum() > 1
+    assert not clipped[0] and clipped.sum() > 1
     assert np.isfinite(ctrl[[0, 1, 2, 4]]).all()
 
 
