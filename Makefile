@@ -16,7 +16,7 @@ demo: $(STAMP)
 	MUJOCO_GL=egl $(VENV)/bin/gaitsim demo
 
 test: $(STAMP)
-	MUJOCO_GL=egl $(VENV)/bin/python -m pytest $(PYTEST_ARGS)
+	MUJOCO_GL=egl $(VENV)/bin/python -m pytest -n auto --maxprocesses=4 $(PYTEST_ARGS)
 
 lint: $(STAMP)
 	$(VENV)/bin/python -m pip install -c constraints.txt ruff
