@@ -204,7 +204,7 @@ def control_group(
         if fresh.all() and first.select(Phase(contacts, st.row)) is None:
             # the compiled kernels over the copies' own fields (the arithmetic of the path below)
             x, ctrl, clip = first.fast.pass_torques(
-                fields, g, tau, st.kernel_reference(first.fast.no_row), contacts[0], *bounds
+                fields, g, tau, st.kernel_reference(), contacts[0], *bounds
             )
             return x[:, : st.ref.qpos.shape[1]], ctrl, clip, [contacts] * g.size
     kin = _kinematics(fields, g, view, own)

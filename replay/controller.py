@@ -299,7 +299,7 @@ class BatchComputedTorque:
         where[rows, self._m_cols] = np.arange(m.nM)
         where[self._m_cols, rows] = np.arange(m.nM)
         self._where = where
-        self.no_row = np.zeros(biped.nv)  # the kernels' phase row under the time clock (unread)
+        self._no_row = np.zeros(biped.nv)
         # the dofs that move each body (its own and its ancestors'), for the Jacobians
         self._chain = np.zeros((m.nbody, m.nv), bool)
         for b in range(1, m.nbody):
@@ -397,13 +397,9 @@ class BatchComputedTorque:
         x = np.empty((n, reference[0].shape[1]))
         u = np.empty((n, reference[1].shape[1]))
         kernels.reference_rows(*reference, ids, fields["qpos"], tau, x, u)
-        raw = np.empty((n, self.act.size))
-        kernels.single_support_torques(
-            ids, *(fields[f] for f in KINEMATIC_FIELDS[2:]), fields["qpos"], fields["qvel"],
-            np.ascontiguousarray(x[:, :nq]), np.ascontiguousarray(x[:, nq : 2 * nq]),
-            np.ascontiguousarray(x[:, 2 * nq :]), *self.kernel_args(site), reference[4],
-            reference[5], raw,
-        )  # fmt: skip
+        row, phase = reference[4:6]
+        ref = (x[:, :nq], x[:, nq : 2 * nq], x[:, 2 * nq :])
+        raw = self._torques(ids, fields, *ref, site, row, phase)
         out = np.clip(raw, lo[ids], hi[ids])
         return x, out, np.any(out != raw, axis=1)
 
@@ -425,17 +421,22 @@ class BatchComputedTorque:
         The arithmetic is the compiled kernel `replay.kernels.single_support_torques`.
         """
         (site,) = contacts
-        sid, body, root, chain = self._site_info[site]
-        n = kin.qpos.shape[0]
-        out = np.empty((n, self.act.size))
         phase = phase_row is not None
-        row = np.asarray(phase_row, float) if phase else self.no_row
+        row = np.asarray(phase_row, float) if phase else self._no_row
+        ids = np.arange(kin.qpos.shape[0])
+        return self._torques(ids, vars(kin), qpos_ref, qvel_ref, qacc_ref, site, row, phase)
+
+    def _torques(self, ids, arrays, qpos_ref, qvel_ref, qacc_ref, site, row, phase) -> np.ndarray:
+        """Unclipped torques (n, nu) of the copies ``ids`` of ``arrays`` (`KINEMATIC_FIELDS`).
+
+        The references are (n, nv) each; the arithmetic is `replay.kernels.
+        single_support_torques`.
+        """
+        out = np.empty((ids.size, self.act.size))
         kernels.single_support_torques(
-            np.arange(n), kin.M, kin.qfrc_bias, kin.qfrc_passive, kin.cdof, kin.cdof_dot, kin.cvel,
-            kin.subtree_com, kin.site_xpos, kin.qpos, kin.qvel,
+            ids, *(arrays[f] for f in KINEMATIC_FIELDS[2:]), arrays["qpos"], arrays["qvel"],
             np.ascontiguousarray(qpos_ref), np.ascontiguousarray(qvel_ref),
-            np.ascontiguousarray(qacc_ref), self._where, self.act, self.unact, chain,
-            sid, body, root, float(self.gains.kp), float(self.gains.kd), row, phase, out,
+            np.ascontiguousarray(qacc_ref), *self.kernel_args(site), row, phase, out,
         )  # fmt: skip
         return out
 

@@ -86,21 +86,16 @@ class QuietStepping:
                 contacts = tuple(st.phase.contacts)
                 cs = engine.controls[0]
                 if cs.select(Phase(contacts, st.row)) is None:
-                    fast = cs.fast
-                    reference = st.kernel_reference(fast.no_row)
-                    args = (None, [contacts], (*reference, *fast.kernel_args(contacts[0])))
+                    law = cs.fast.kernel_args(contacts[0])
+                    args = (None, [contacts], (*st.kernel_reference(), *law))
             self._steps[kk] = args
         return self._steps[kk]
 
     def _whole_body_args(self, engine, st, whole) -> tuple:
         """`_step_args` under a whole-body controller: every step, every phase."""
         sd = engine.controls[0].scratch
-        phase = st.row is not None
         phases = [st.phase] if st.phase is not None else list(st.ref.phases)
-        ref = (
-            st.table, st._ctrl, st.t_rel, st.s_ref if phase else st.t_rel,
-            st.row if phase else st.t_rel[:0], phase, int(st.x_index),
-        )  # fmt: skip
+        ref = (*st.kernel_reference(), int(st.x_index))
         clock = (
             np.array([p.t0 for p in phases]), float(st.ref.t[0]), float(st.duration),
             st.phase is not None,

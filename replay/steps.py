@@ -92,21 +92,20 @@ class StepInfo:
         x = np.empty((n, self.table.shape[1]))
         u = np.empty((n, self.ref.ctrl.shape[1]))
         kernels.reference_rows(
-            *self.kernel_reference(self.t_rel[:0]), np.arange(n), qpos, np.asarray(tau, float),
-            x, u,
-        )  # fmt: skip
+            *self.kernel_reference(), np.arange(n), qpos, np.asarray(tau, float), x, u
+        )
         return x[:, :nq], x[:, nq : 2 * nq], x[:, 2 * nq :], u
 
-    def kernel_reference(self, no_row: np.ndarray) -> tuple:
+    def kernel_reference(self) -> tuple:
         """The reference's arguments of the compiled kernels (`replay.kernels.reference_rows`).
 
         ``(table, ctrl, t_rel, s_ref, row, phase)``; under the time clock ``s_ref`` is ``t_rel``
-        and ``row`` is ``no_row`` (unread).
+        and ``row`` an empty array (the kernels do not read it then).
         """
         phase = self.row is not None
         return (
             self.table, self._ctrl, self.t_rel, self.s_ref if phase else self.t_rel,
-            self.row if phase else no_row, phase,
+            self.row if phase else self.t_rel[:0], phase,
         )  # fmt: skip
 
     def interp(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

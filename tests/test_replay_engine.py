@@ -132,7 +132,7 @@ def test_the_in_place_pass_is_the_kernel_then_np_clip_bit_for_bit(ballistic_gait
     ids = np.array([1, 2, 4, 5, 6])
     tau = np.linspace(0.01, 0.9 * st.duration, ids.size)
     x, ctrl, clipped = fast.pass_torques(
-        fields, ids, tau, st.kernel_reference(fast.no_row), "left_tip", lo, hi
+        fields, ids, tau, st.kernel_reference(), "left_tip", lo, hi
     )
     gathered = Kinematics.from_arrays(fields, ids)
     qr, vr, ar, _ = st.lookup(gathered.qpos, tau)
