@@ -389,6 +389,32 @@ def test_multistart_is_deterministic_for_a_seed():
     assert len(r1.solver["multistart"]["runs"]) == 4
 
 
+def test_more_starts_keep_the_starts_of_fewer():
+    """The starts are nested (more never drop one), and the default 8 are those of every
+    committed optimum: the grid, then one Latin hypercube of the rest from ``default_rng(seed)``.
+    """
+    import scipy.stats
+
+    from gaitsim.gaits import cyclic_multistart as ms
+
+    for arms in ("active", "bound"):
+        problem = cyclic.problem_for(arms, speed=2.0)
+        many = ms.start_points(problem, 40, seed=0)
+        assert len({x.tobytes() for x in many}) == 40
+        for n in (1, 5, 7, 8, 9, 23):
+            few = ms.start_points(problem, n, seed=0)
+            assert all(np.array_equal(x, y) for x, y in zip(few, many[:n], strict=False))
+            assert len(few) == n
+        grid = 6 if arms == "active" else 3
+        rng = np.random.default_rng(0)
+        cube = scipy.stats.qmc.LatinHypercube(d=2, seed=rng).random(8 - grid)
+        tds = [problem.layout.unpack(x)["Tds/T"] for x in many[grid:8]]
+        assert np.array_equal(tds, ms.TDS[0] + cube[:, 1] * (ms.TDS[1] - ms.TDS[0]))
+    # the later blocks are hypercubes of their own: each column stratified in the block
+    pts = ms.hypercube_points(2 + 4 + 8, first=2, seed=5)[2:6]
+    assert sorted(np.floor(pts[:, 0] * 4).astype(int).tolist()) == [0, 1, 2, 3]
+
+
 @pytest.mark.slow
 def test_multistart_reaches_the_best_known_optimum_at_1ms():
     """8 starts at V = 1 m/s, active arms, reach the best committed C_Gamma (601) within 0.5 %

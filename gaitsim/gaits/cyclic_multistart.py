@@ -2,8 +2,9 @@
 
 SLSQP finds local optima: at V = 1 m/s with active arms, the default start and its mirror arm
 phase end at C_Gamma 601 and 610. `optimize_multistart` runs ``starts`` starts that cover the
-step length, the arm phase and the double-support fraction (a Latin hypercube drawn from
-``seed``: the same seed gives the same starts and the same result), plus any warm starts (the
+step length, the arm phase and the double-support fraction (Latin hypercubes drawn from
+``seed``: the same seed gives the same starts and the same result, and more starts keep the
+starts of fewer), plus any warm starts (the
 optima of neighbouring sweep points), and keeps the best (feasible first, then the lower
 C_Gamma, else the larger worst margin). The spread of the local optima is reported with it.
 """
@@ -20,22 +21,26 @@ from gaitsim.errors import GaitsimError
 from gaitsim.gaits import cyclic
 from gaitsim.gaits.cyclic_eval import StepProblem
 
-__all__ = ["better", "optimize_multistart", "start_points"]
+__all__ = ["better", "hypercube_points", "optimize_multistart", "start_points"]
 
 #: Ranges of the systematic starts: step-length factor on `cyclic._default_d` and the
 #: double-support fraction Tds/T (the default start uses 1.0 and 0.2).
 FACTOR = (0.75, 1.3)
 TDS = (0.08, 0.4)
+#: the grid and the first hypercube together: the default ``starts`` (8)
+FIRST_BLOCK = 8
 
 
 def start_points(problem: StepProblem, starts: int = 8, *, seed: int = 0) -> list[np.ndarray]:
-    """``starts`` distinct start vectors: a fixed grid, then a Latin hypercube from ``seed``.
+    """``starts`` distinct start vectors: a fixed grid, then Latin hypercubes from ``seed``.
 
     The grid is `cyclic.start_point` 0..5 (`cyclic.STARTS`: step-length factors 1, 0.8, 1.2 on
     the default d, each with both arm phases; start 0 is `cyclic.initial_guess`), without the
     duplicates (bound arms have no arm phase). Further starts take their step-length factor
-    (`FACTOR`) and T_ds/T (`TDS`) from the hypercube and alternate the arm phase. Deterministic
-    for a seed; the seed matters only past the grid.
+    (`FACTOR`) and T_ds/T (`TDS`) from the hypercube points (`hypercube_points`) and alternate
+    the arm phase. Deterministic for a seed; the seed matters only past the grid. The starts are
+    nested: ``starts=n`` gives the first n of ``starts=m`` for every m > n, so more starts never
+    drop one (and never give a worse best).
     """
     if starts < 1:
         raise GaitsimError(f"starts must be >= 1, got {starts}")
@@ -47,7 +52,7 @@ def start_points(problem: StepProblem, starts: int = 8, *, seed: int = 0) -> lis
     need = starts - len(out)
     if need <= 0:
         return out
-    cube = scipy.stats.qmc.LatinHypercube(d=2, seed=np.random.default_rng(seed)).random(need)
+    cube = hypercube_points(need, first=FIRST_BLOCK - len(out), seed=seed)
     tds_at = problem.layout.names.index("Tds/T")
     for j, (u, w) in enumerate(cube):
         factor = FACTOR[0] + u * (FACTOR[1] - FACTOR[0])
@@ -58,6 +63,23 @@ def start_points(problem: StepProblem, starts: int = 8, *, seed: int = 0) -> lis
         x[tds_at] = TDS[0] + w * (TDS[1] - TDS[0])
         out.append(x)
     return out
+
+
+def hypercube_points(n: int, *, first: int, seed: int = 0) -> np.ndarray:
+    """The first ``n`` points in [0, 1)^2 of a sequence of Latin hypercubes, (n, 2).
+
+    Block 0 is a hypercube of ``first`` points drawn from ``numpy.random.default_rng(seed)``
+    (with the grid, `FIRST_BLOCK` starts: the default ``starts=8`` of every committed optimum);
+    block k >= 1 holds ``first * 2**k`` points from ``default_rng([seed, k])``. Fewer points
+    than a block take its first ones, so the points of ``n`` are the first ``n`` of any more.
+    """
+    first = max(int(first), 1)
+    blocks, k, size = [], 0, first
+    while sum(len(b) for b in blocks) < n:
+        rng = np.random.default_rng(seed if k == 0 else [seed, k])
+        blocks.append(scipy.stats.qmc.LatinHypercube(d=2, seed=rng).random(size))
+        k, size = k + 1, first * 2 ** (k + 1)
+    return np.concatenate(blocks)[:n]
 
 
 def better(a: cyclic.CyclicGait | None, b: cyclic.CyclicGait) -> cyclic.CyclicGait:
