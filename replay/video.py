@@ -3,8 +3,8 @@
 `render_video` samples the recorded states at the video's frame times (real time at 30 fps by
 default, or slowed down), renders each one offscreen, optionally draws time, step and contact
 phase onto it, and streams the frames to ffmpeg (the one shipped by ``imageio-ffmpeg``; no system
-ffmpeg is needed) through `mediapy`. The file is written under a temporary name and renamed when
-complete.
+ffmpeg is needed) through `replay.h264` (mediapy's command line, without importing mediapy). The
+file is written under a temporary name and renamed when complete.
 
 The frames are rendered by separate processes (two by default, `replay._render_pool`), each
 with its own OpenGL context, and written in order; a frame depends only on its own state, so the
@@ -32,14 +32,11 @@ opens an EGL context itself instead of failing.
 from __future__ import annotations
 
 import contextlib
-import functools
 import math
 import os
 from collections.abc import Iterator
 from pathlib import Path
 
-import imageio_ffmpeg
-import mediapy
 import mujoco
 import numpy as np
 
@@ -47,6 +44,7 @@ from gaitsim import models
 from gaitsim.atomic import atomic_path
 from replay import _render_pool
 from replay._video_worker import ANTIALIAS, Frames, Job, View
+from replay.h264 import H264Writer
 from replay.sim import ReplayResult
 
 __all__ = [
@@ -60,11 +58,6 @@ __all__ = [
 
 CAMERA = "track"  # every scene has a trackcom camera of this name
 _CONTACT = 1.0  # N, normal force above which a foot counts as in contact in the overlay
-
-
-@functools.cache
-def _use_ffmpeg_from_imageio() -> None:
-    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
 
 
 def _check_size(model_name: str, model: mujoco.MjModel, width: int, height: int) -> None:
@@ -425,7 +418,6 @@ def render_video(
         ValueError: bad size, fps, slowmo, camera, antialias or workers, or a result without
             samples.
     """
-    _use_ffmpeg_from_imageio()
     path = Path(path)
     frames = render_frames(  # checks the options before a file is created
         result,
@@ -442,8 +434,8 @@ def render_video(
     )
     with contextlib.closing(frames), atomic_path(path) as tmp:  # closing stops the renderers
         busy = renderers.workers if renderers is not None else _check_workers(workers)
-        with mediapy.VideoWriter(
-            tmp, shape=(height, width), fps=fps, **_encoder_args(width, height, busy)
+        with H264Writer(
+            tmp, (height, width), fps=fps, **_encoder_args(width, height, busy)
         ) as writer:
             for frame in frames:
                 writer.add_image(frame)

@@ -24,7 +24,9 @@
   (``render_fps``: frames over the rendering and encoding time; validate starts the render
   processes before its replay, so their setup, 0.4-0.7 s on 2 cores, overlaps the replay and
   is counted in ``validate_seconds`` only); ``render_fps_cold``: the same video rendered by
-  `replay.video.render_video` alone, its processes' setup included.
+  `replay.video.render_video` alone, its processes' setup included; ``validate_cli_seconds``:
+  the same validation as a user runs it, ``gaitsim validate`` in a fresh interpreter (its
+  start and imports included, ~2.5 s more on 2 cores).
 
 Timings are medians over repeats; nothing here asserts a time.
 """
@@ -217,9 +219,11 @@ def validate_figures(trajectory) -> dict[str, Any]:
         t0 = time.perf_counter()
         video.render_video(done.result, Path(tmp) / "cold.mp4")
         cold_s = time.perf_counter() - t0
+        cli_s = _validate_cli_seconds(trajectory, Path(tmp))
     video_s = done.seconds.get("video", 0.0)
     return {
         "validate_seconds": total,
+        "validate_cli_seconds": cli_s,
         "validate_parts_s": dict(done.seconds),
         "validate_passed": bool(done.result.passed),
         "render_fps": done.frames / video_s if video_s else 0.0,
@@ -228,6 +232,24 @@ def validate_figures(trajectory) -> dict[str, Any]:
         "goal_validate_seconds": 5.0,
         "goal_render_fps": 60.0,
     }
+
+
+def _validate_cli_seconds(trajectory, tmp: Path) -> float:
+    """Wall time of ``gaitsim validate gait.npz --steps 10``, its ``.rrd`` and video included.
+
+    In a fresh interpreter: what a user waits for, its start and imports included.
+    """
+    import subprocess
+    import sys
+
+    gait = trajectory.save(tmp / "cli_gait.npz")
+    cmd = [sys.executable, "-m", "gaitsim", "validate", str(gait), "--steps", "10", "--out"]
+    t0 = time.perf_counter()
+    run = subprocess.run([*cmd, str(tmp / "cli")], capture_output=True, text=True, check=False)
+    seconds = time.perf_counter() - t0
+    if run.returncode != 0:  # pragma: no cover - the demo gait holds every check
+        raise GaitsimError(f"gaitsim validate of the demo gait failed: {run.stderr.strip()}")
+    return seconds
 
 
 def parse_only(text: str) -> list[str]:
