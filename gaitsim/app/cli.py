@@ -374,8 +374,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "--only",
         metavar="SECTIONS",
         help="only these comma-separated sections (replay, batch, wbc, validate): a flat report"
-        " with replay_ratio, batch_ratio, wbc_soft_ratio, wbc_ratio, validate_seconds and"
-        " render_fps",
+        " with replay_ratio, batch_ratio, wbc_soft_ratio, wbc_ratio, validate_seconds,"
+        " validate_cli_seconds and render_fps",
     )
     p.set_defaults(func=_cmd_bench)
     from gaitsim.app import cli_roussel
