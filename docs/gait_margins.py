@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import json
 import sys
 import time
@@ -125,11 +124,7 @@ def main() -> None:
                     x = x_next  # the landing continuation
                 if held:
                     break
-    text = io.StringIO()
-    w = csv.DictWriter(text, fieldnames=FIELDS)
-    w.writeheader()
-    w.writerows(rows_out)
-    atomic.write_text_atomic(args.output, text.getvalue())
+    atomic.write_csv_atomic(args.output, FIELDS, rows_out)
 
 
 if __name__ == "__main__":

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import json
 import os
 import subprocess
@@ -123,11 +122,7 @@ def main() -> None:
     for row in rows:
         print(json.dumps(row), flush=True)
     rows.sort(key=lambda r: (r["speed"], r["starts"], r["takeoff_margin"], -r["landing_decel"]))
-    text = io.StringIO()
-    w = csv.DictWriter(text, fieldnames=FIELDS)
-    w.writeheader()
-    w.writerows(rows)
-    atomic.write_text_atomic(args.output, text.getvalue())
+    atomic.write_csv_atomic(args.output, FIELDS, rows)
 
 
 if __name__ == "__main__":

@@ -25,11 +25,13 @@ targets never match (``.gait.v2.XXXXXXXX.npz`` is not a temporary of ``gait.npz`
 from __future__ import annotations
 
 import contextlib
+import csv
+import io
 import os
 import re
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 
 __all__ = [
@@ -37,6 +39,7 @@ __all__ = [
     "atomic_path",
     "remove_stale_temporaries",
     "write_bytes_atomic",
+    "write_csv_atomic",
     "write_text_atomic",
 ]
 
@@ -156,3 +159,14 @@ def write_text_atomic(
 ) -> Path:
     """Writes ``text`` to ``path`` atomically (see `atomic_path`) and returns the path."""
     return write_bytes_atomic(path, text.encode(encoding), parents=parents)
+
+
+def write_csv_atomic(
+    path: str | os.PathLike[str], fieldnames: Sequence[str], rows: Iterable[Mapping]
+) -> Path:
+    """Writes ``rows`` as CSV with a header of ``fieldnames`` atomically; returns the path."""
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=list(fieldnames))
+    writer.writeheader()
+    writer.writerows(rows)
+    return write_text_atomic(path, text.getvalue())

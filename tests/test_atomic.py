@@ -120,5 +120,21 @@ def test_module_exports():
         "atomic_path",
         "remove_stale_temporaries",
         "write_bytes_atomic",
+        "write_csv_atomic",
         "write_text_atomic",
     }
+
+
+def test_write_csv_atomic_writes_a_header_and_rows_and_keeps_the_old_file_on_error(tmp_path):
+    import csv
+
+    path = tmp_path / "rows.csv"
+    atomic.write_csv_atomic(path, ["a", "b"], [{"a": 1, "b": 2.5}, {"a": 3, "b": ""}])
+    assert list(csv.DictReader(path.open(newline=""))) == [
+        {"a": "1", "b": "2.5"},
+        {"a": "3", "b": ""},
+    ]
+    before = path.read_bytes()
+    with pytest.raises(ValueError, match="c"):  # a row with a field the header lacks
+        atomic.write_csv_atomic(path, ["a", "b"], [{"a": 1, "c": 2}])
+    assert path.read_bytes() == before
