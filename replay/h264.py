@@ -61,9 +61,7 @@ class H264Writer:
         self._proc: subprocess.Popen[bytes] | None = None
 
     def __enter__(self) -> H264Writer:
-        self._proc = subprocess.Popen(
-            self.command, stdin=subprocess.PIPE, stderr=subprocess.PIPE
-        )  # fmt: skip
+        self._proc = subprocess.Popen(self.command, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
         return self
 
     def __exit__(self, kind, value, tb) -> None:

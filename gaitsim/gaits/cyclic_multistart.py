@@ -4,9 +4,9 @@ SLSQP finds local optima: at V = 1 m/s with active arms, the default start and i
 phase end at C_Gamma 601 and 610. `optimize_multistart` runs ``starts`` starts that cover the
 step length, the arm phase and the double-support fraction (Latin hypercubes drawn from
 ``seed``: the same seed gives the same starts and the same result, and more starts keep the
-starts of fewer), plus any warm starts (the
-optima of neighbouring sweep points), and keeps the best (feasible first, then the lower
-C_Gamma, else the larger worst margin). The spread of the local optima is reported with it.
+starts of fewer), plus any warm starts (the optima of neighbouring sweep points), and keeps the
+best (feasible first, then the lower C_Gamma, else the larger worst margin). The spread of the
+local optima is reported with it.
 """
 
 from __future__ import annotations
