@@ -162,11 +162,18 @@ def write_text_atomic(
 
 
 def write_csv_atomic(
-    path: str | os.PathLike[str], fieldnames: Sequence[str], rows: Iterable[Mapping]
+    path: str | os.PathLike[str],
+    fieldnames: Sequence[str],
+    rows: Iterable[Mapping],
+    *,
+    lineterminator: str = "\r\n",
 ) -> Path:
-    """Writes ``rows`` as CSV with a header of ``fieldnames`` atomically; returns the path."""
+    """Writes ``rows`` as CSV with a header of ``fieldnames`` atomically; returns the path.
+
+    ``lineterminator`` is `csv.DictWriter`'s (its default, CR LF, unless given).
+    """
     text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=list(fieldnames))
+    writer = csv.DictWriter(text, fieldnames=list(fieldnames), lineterminator=lineterminator)
     writer.writeheader()
     writer.writerows(rows)
     return write_text_atomic(path, text.getvalue())

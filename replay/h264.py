@@ -69,10 +69,7 @@ class H264Writer:
             self.close()
         elif self._proc is not None:  # an error of the caller's: stop ffmpeg, raise that one
             self._proc.kill()
-            self._end()
-            if self._proc.stderr is not None:
-                self._proc.stderr.close()
-            self._proc = None
+            self._finish()
 
     def add_image(self, image: np.ndarray) -> None:
         """Writes one frame, ``(height, width, 3)`` uint8."""
@@ -85,27 +82,25 @@ class H264Writer:
         try:
             self._proc.stdin.write(np.ascontiguousarray(image).data)
         except BrokenPipeError:  # ffmpeg ended: say why
-            self._fail()
+            self._raise(self._finish()[1])
 
     def close(self) -> None:
         """Finishes the file; raises RuntimeError when ffmpeg fails."""
-        if self._proc is None:
-            return
-        if self._end():
-            self._fail()
-        self._proc = None
+        if self._proc is not None:
+            code, err = self._finish()
+            if code:
+                self._raise(err)
 
-    def _end(self) -> int:
-        """Closes ffmpeg's stdin and waits for it: its exit code."""
-        assert self._proc is not None and self._proc.stdin is not None
-        with contextlib.suppress(BrokenPipeError):
-            self._proc.stdin.close()
-        return self._proc.wait()
-
-    def _fail(self) -> None:
-        self._end()
+    def _finish(self) -> tuple[int, bytes]:
+        """Closes ffmpeg's stdin, waits for it and closes the writer: (exit code, its stderr)."""
         proc, self._proc = self._proc, None
-        assert proc is not None and proc.stderr is not None
-        text = proc.stderr.read().decode("utf-8", "replace").strip().replace("\n", " ")
-        proc.stderr.close()
+        assert proc is not None and proc.stdin is not None and proc.stderr is not None
+        with contextlib.suppress(BrokenPipeError):
+            proc.stdin.close()
+        code = proc.wait()
+        with proc.stderr:
+            return code, proc.stderr.read()
+
+    def _raise(self, err: bytes) -> None:
+        text = err.decode("utf-8", "replace").strip().replace("\n", " ")
         raise RuntimeError(f"Error writing '{self.path}': {text}")

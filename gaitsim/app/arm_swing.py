@@ -297,20 +297,12 @@ def run_study(
 
 
 def _write_rows(path: Path, rows: list[dict[str, Any]]) -> Path:
-    import csv
-    import io
-
-    from gaitsim.atomic import write_text_atomic
+    from gaitsim.atomic import write_csv_atomic
 
     extra = [k for r in rows for k in r if k not in STUDY_COLUMNS]
     fields = list(STUDY_COLUMNS) + list(dict.fromkeys(extra))
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
-    writer.writeheader()
-    for r in rows:
-        writer.writerow({k: _fmt(v) for k, v in r.items()})
-    write_text_atomic(path, buf.getvalue())
-    return path
+    formatted = ({k: _fmt(v) for k, v in r.items()} for r in rows)
+    return write_csv_atomic(path, fields, formatted, lineterminator="\n")
 
 
 def _fmt(v: Any) -> Any:

@@ -13,13 +13,11 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
-import csv
-import io
 from pathlib import Path
 from typing import IO, Any
 
 from gaitsim.app.cli_common import d_max_option, limited_option
-from gaitsim.atomic import atomic_path
+from gaitsim.atomic import write_csv_atomic
 from gaitsim.errors import ModelError
 
 __all__ = ["add_sweep"]
@@ -69,13 +67,9 @@ def _cmd(args: argparse.Namespace, out: IO[str]) -> int:
         else:
             with concurrent.futures.ProcessPoolExecutor(args.workers or len(jobs)) as pool:
                 rows = list(pool.map(_one, jobs))
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    writer.writeheader()
-    for r in rows:
-        writer.writerow({k: (f"{v:.12g}" if isinstance(v, float) else v) for k, v in r.items()})
-    with atomic_path(output) as tmp:
-        tmp.write_text(buf.getvalue())
+    from gaitsim.app.sweep import format_row
+
+    write_csv_atomic(output, list(rows[0]), map(format_row, rows))
     for r in rows:
         if not r["low_feasible"]:
             print(f"{r['arms']} k={r['k']:g}: --low {args.low} m/s is not feasible", file=out)

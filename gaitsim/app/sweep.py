@@ -23,9 +23,7 @@ being reworked in another issue; the store moves to its own module after that la
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
 import json
 import os
 import re
@@ -37,7 +35,7 @@ from typing import Any
 
 from gaitsim import jsonio
 from gaitsim.app import pipelines
-from gaitsim.atomic import atomic_path
+from gaitsim.atomic import atomic_path, write_csv_atomic
 from gaitsim.errors import GaitsimError, ModelError
 
 __all__ = [
@@ -50,6 +48,7 @@ __all__ = [
     "run_sweep",
     "load_rows",
     "cyclic_verdicts",
+    "format_row",
     "solve_cyclic",
     "write_point",
 ]
@@ -477,13 +476,12 @@ def _write_csv(out: Path, records: list[dict[str, Any]]) -> None:
     fields: list[str] = []
     for r in rows:
         fields += [k for k in r if k not in fields]
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=fields)
-    writer.writeheader()
-    for r in rows:
-        writer.writerow({k: (f"{v:.12g}" if isinstance(v, float) else v) for k, v in r.items()})
-    with atomic_path(out) as tmp:
-        tmp.write_text(buf.getvalue())
+    write_csv_atomic(out, fields, map(format_row, rows))
+
+
+def format_row(row: dict[str, Any]) -> dict[str, Any]:
+    """A CSV row of a sweep: floats to 12 significant digits, the rest as they are."""
+    return {k: (f"{v:.12g}" if isinstance(v, float) else v) for k, v in row.items()}
 
 
 _ADDRESS = re.compile(r"(tcp|tls|ucx|inproc|ws|wss)://[^\s/:]+(:[0-9]{1,5})?/?\Z")

@@ -74,11 +74,11 @@ def hypercube_points(n: int, *, first: int, seed: int = 0) -> np.ndarray:
     than a block take its first ones, so the points of ``n`` are the first ``n`` of any more.
     """
     first = max(int(first), 1)
-    blocks, k, size = [], 0, first
-    while sum(len(b) for b in blocks) < n:
+    blocks, k, have = [], 0, 0
+    while have < n:
         rng = np.random.default_rng(seed if k == 0 else [seed, k])
-        blocks.append(scipy.stats.qmc.LatinHypercube(d=2, seed=rng).random(size))
-        k, size = k + 1, first * 2 ** (k + 1)
+        blocks.append(scipy.stats.qmc.LatinHypercube(d=2, seed=rng).random(first * 2**k))
+        have, k = have + len(blocks[-1]), k + 1
     return np.concatenate(blocks)[:n]
 
 
