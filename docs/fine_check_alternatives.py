@@ -2,9 +2,12 @@
 
     .venv/bin/python docs/fine_check_alternatives.py [-o out.csv]
 
-The multi-start (`cyclic_multistart.optimize_multistart`) keeps the cheapest optimum that is
+The multi-start (`cyclic_multistart.optimize_multistart`) kept the cheapest optimum that was
 feasible at the optimiser's nodes; the fine-grid re-check (`cyclic.fine_check`, 10 times finer)
-runs on that one only. For every committed point of ``results/kaddar9_cyclic_{speed,spring}.csv``
+ran on that one only (it now re-checks every feasible one and prefers the consistent: this
+script's finding). Its committed CSV is of the 10 optima failing then; after the re-run of
+those points with the new selection 6 still fail, and a run now re-examines those. For every
+committed point of ``results/kaddar9_cyclic_{speed,spring}.csv``
 whose optimum fails the re-check, this re-optimises from the committed variables and from each
 of the point's cold starts (`cyclic_multistart.start_points`, its ``starts``, seed 0) with the
 code of this release, and re-checks every feasible local optimum on the fine grid: one row per

@@ -14,7 +14,12 @@ from gaitsim.trajectory import GaitTrajectory
 __all__ = ["check_reference"]
 
 _ROUNDING = 1e-9  # m
-_FORCE_ROUNDING = 1e-9  # N: a reaction the optimiser put on its cone or at zero, to rounding
+#: a reaction put on its cone or at zero by an optimiser, judged to its tolerance: this share of
+#: the body weight (0.43 mN on kaddar9), the tolerance the kaddar9 optimiser's fine-grid
+#: re-check grants its scaled constraints (`gaitsim.gaits.cyclic.fine_check`), so that the two
+#: checks of the same forces agree (at 1e-9 N they did not: a consistent bound-arm optimum at
+#: 2.2 m/s, on its cone at the nodes, leaves it by 4.7e-8 N between them)
+_FORCE_TOL_SHARE = 1e-6
 _IMPACT_ROUNDING = 1e-7  # N*s and m/s: a passive impact's impulses and take-off, to rounding
 
 
@@ -33,6 +38,7 @@ def check_reference(
     out: list[checks.CheckResult] = []
     t = trajectory.t
     d = mujoco.MjData(biped.model)  # one MjData for every sample below
+    f_tol = _FORCE_TOL_SHARE * biped.total_mass * 9.81  # N
 
     def at(q: np.ndarray, v: np.ndarray | None = None) -> mujoco.MjData:
         d.qpos[:] = q
@@ -61,7 +67,7 @@ def check_reference(
                         ]
                     ).reshape(int(mask.sum()), len(ph.contacts), 2)
                 f = solved[:, ph.contacts.index(site)]
-            on = {"source": src, "step": 0, "tol": _FORCE_ROUNDING, "contact": site}
+            on = {"source": src, "step": 0, "tol": f_tol, "contact": site}
             out.append(checks.unilateral(t[mask], f[:, 1], **on))
             out.append(checks.friction_cone(t[mask], f, mu=mu, **on))
         # clearance of the feet that are not in contact, interior samples of the phase

@@ -45,6 +45,11 @@ def test_generate_cyclic_end_to_end_with_the_real_optimiser(bound_cli):
     assert gait.provenance.costs["C_Gamma"] == pytest.approx(report["C_Gamma"], rel=1e-12)
     assert report["solver"]["iterations"] > 0 and report["solver"]["method"] != "none"
     assert "feasible (nodes)         True" in res.stdout
+    # the multi-start re-checks each feasible optimum on the fine grid and says how many hold
+    ms = report["solver"]["multistart"]
+    line = f"consistent (fine grid)   {ms['consistent']} of the {ms['feasible']} feasible"
+    assert ms["consistent"] >= 1 and line in res.stdout
+    assert report["fine_check_passed"]  # the consistent one was kept
 
 
 def test_hermite_boundary_conditions():
@@ -413,6 +418,37 @@ def test_more_starts_keep_the_starts_of_fewer():
     # the later blocks are hypercubes of their own: each column stratified in the block
     pts = ms.hypercube_points(2 + 4 + 8, first=2, seed=5)[2:6]
     assert sorted(np.floor(pts[:, 0] * 4).astype(int).tolist()) == [0, 1, 2, 3]
+
+
+def test_multistart_prefers_the_optimum_consistent_on_the_fine_grid(committed_x):
+    """Bound arms at 2.2 m/s: the optimum committed before (C_Gamma 4954.1, feasible at the
+    nodes, fails the fine grid) and the one committed now (5063.8, consistent). By the nodes
+    alone (``refine=1``) the cheaper one wins; with the fine-grid re-check (the default) the
+    consistent one, and the report says which runs are consistent."""
+    from conftest import REPO
+
+    from gaitsim.gaits import cyclic_multistart as ms
+    from replay.reference_checks import check_reference
+
+    old = json.loads((REPO / "tests/testdata/kaddar9_bound_2.2_fine_fail.json").read_text())
+    problem = cyclic.problem_for("bound", speed=2.2)
+    warm = [np.array(old["x"]), committed_x("bound", 2.2)]
+    by_nodes = ms.optimize_multistart(problem, starts=1, warm=warm, maxiter=0, refine=1)
+    assert by_nodes.solver["multistart"]["best"] == "warm-0"
+    assert by_nodes.cost == pytest.approx(old["C_Gamma"], rel=1e-9)
+    gait = ms.optimize_multistart(problem, starts=1, warm=warm, maxiter=0)
+    report = gait.solver["multistart"]
+    assert report["best"] == "warm-1" and report["consistent"] == 1 and report["refine"] == 10
+    assert [r["fine_check_passed"] for r in report["runs"][:2]] == [False, True]
+    assert gait.feasible and gait.cost > by_nodes.cost
+    traj = gait.trajectory(refine=10)
+    assert traj.provenance.solver["fine_check"]["passed"]
+    # the replay's check of the reference agrees: consistent, and the old one is not
+    assert all(r.passed for r in check_reference(traj, problem.biped, mu=problem.mu))
+    old_traj = by_nodes.trajectory(refine=10)
+    old_checks = check_reference(old_traj, problem.biped, mu=problem.mu)
+    failed = {r.name for r in old_checks if not r.passed}
+    assert "unilateral" in failed
 
 
 @pytest.mark.slow

@@ -68,8 +68,8 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
     with progress.working(f"optimising the cyclic step ({what})"):
         # the systematic multi-start of the sweeps: the single command gives the best optimum
         gait = cyclic_multistart.optimize_multistart(
-            problem, starts=args.starts, seed=0, maxiter=args.maxiter
-        )  # maxiter 0: the starts, evaluated
+            problem, starts=args.starts, seed=0, maxiter=args.maxiter, refine=args.refine
+        )  # maxiter 0: the starts, evaluated; the consistent optimum first
         traj = gait.trajectory(refine=args.refine)
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     path = traj.save(args.output)
@@ -102,6 +102,12 @@ def _cmd_generate(args: argparse.Namespace, out: IO[str]) -> int:
             f"  multi-start              {ms['feasible']}/{ms['starts']} starts feasible{spread}",
             file=out,
         )
+        if ms.get("feasible"):
+            print(
+                f"  consistent (fine grid)   {ms['consistent']} of the {ms['feasible']} feasible"
+                + ("" if ms["consistent"] else ": none, the cheapest at the nodes kept"),
+                file=out,
+            )
     print(f"  wall time                {s['wall_time_s']:.2f} s", file=out)
     progress.verdict(out, f"wrote {path} (physics: gaitsim validate {path} --steps 10)")
     if args.report:

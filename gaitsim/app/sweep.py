@@ -147,13 +147,15 @@ def solve_cyclic(
     d_max: float = 1.0,
     takeoff_margin: float = 0.0,
     landing_decel: float | None = None,
+    refine: int = 10,
 ):
     """Optimises one cyclic kaddar9 step from ``x0`` (a warm start) and cold starts.
 
     ``starts`` > 1 runs the systematic multi-start `cyclic_multistart.optimize_multistart`
     (``starts`` starts over step length, arm phase and Tds/T from ``seed``, plus the warm
-    start) and keeps the best (feasible first, then the lower C_Gamma, else the larger worst
-    margin); its report, with the spread of the local optima, is ``gait.solver["multistart"]``.
+    start) and keeps the best (consistent on the grid ``refine`` times finer first, then
+    feasible at the nodes, each by the lower C_Gamma, else the larger worst margin); its
+    report, with the spread of the local optima, is ``gait.solver["multistart"]``.
     With one start and a warm start, the cold start runs only when the warm one ends
     infeasible. ``maxiter`` 0 evaluates the start points without optimising. ``d_max`` bounds
     the step length (our bound; lifted to show whether an optimum depends on it);
@@ -184,7 +186,7 @@ def solve_cyclic(
             best, label = cold, "cold-retry" if warm else "cold"
         return best, label
     gait = cyclic_multistart.optimize_multistart(
-        problem, starts=starts, seed=seed, warm=warm, maxiter=maxiter
+        problem, starts=starts, seed=seed, warm=warm, maxiter=maxiter, refine=refine
     )
     label = gait.solver["multistart"]["best"]
     return gait, {"start-0": "cold", "warm-0": "warm"}.get(label, label)
@@ -223,6 +225,7 @@ def _cyclic_point(
         d_max=float(params.get("d_max", 1.0)),
         takeoff_margin=float(params.get("takeoff_margin", 0.0)),
         landing_decel=params.get("landing_decel"),
+        refine=int(params.get("refine", 10)),
     )
     problem = gait.problem
     multi = gait.solver.get("multistart")

@@ -5,8 +5,11 @@ phase end at C_Gamma 601 and 610. `optimize_multistart` runs ``starts`` starts t
 step length, the arm phase and the double-support fraction (Latin hypercubes drawn from
 ``seed``: the same seed gives the same starts and the same result, and more starts keep the
 starts of fewer), plus any warm starts (the optima of neighbouring sweep points), and keeps the
-best (feasible first, then the lower C_Gamma, else the larger worst margin). The spread of the
-local optima is reported with it.
+best: every optimum feasible at the nodes is re-checked on the fine grid (`cyclic.fine_check`,
+~15 ms), and the consistent ones come first, then the lower C_Gamma; among infeasible ones the
+larger worst margin. Choosing by the nodes alone hid consistent gaits behind cheaper ones that
+fail between the nodes (kaddar9 card, "The fine-grid failures"). The spread of the local
+optima is reported with it.
 """
 
 from __future__ import annotations
@@ -19,9 +22,9 @@ import scipy.stats
 
 from gaitsim.errors import GaitsimError
 from gaitsim.gaits import cyclic
-from gaitsim.gaits.cyclic_eval import StepProblem
+from gaitsim.gaits.cyclic_eval import StepProblem, evaluate
 
-__all__ = ["better", "hypercube_points", "optimize_multistart", "start_points"]
+__all__ = ["better", "consistent", "hypercube_points", "optimize_multistart", "start_points"]
 
 #: Ranges of the systematic starts: step-length factor on `cyclic._default_d` and the
 #: double-support fraction Tds/T (the default start uses 1.0 and 0.2).
@@ -93,6 +96,23 @@ def better(a: cyclic.CyclicGait | None, b: cyclic.CyclicGait) -> cyclic.CyclicGa
     return a if a.solver["worst_margin"] >= b.solver["worst_margin"] else b
 
 
+def consistent(gait: cyclic.CyclicGait, refine: int = 10) -> bool | None:
+    """Whether a node-feasible optimum also passes `cyclic.fine_check` ``refine`` times finer.
+
+    None for an optimum infeasible at the nodes (not checked) or ``refine`` <= 1 (no finer grid).
+    """
+    if not gait.feasible or refine <= 1:
+        return None
+    return bool(cyclic.fine_check(gait, evaluate(gait.problem, gait.x, refine=refine))["passed"])
+
+
+def _rank(gait: cyclic.CyclicGait, fine: bool | None) -> tuple:
+    """Sort key of the selection, smallest best: consistent, then feasible, then cost/margin."""
+    if gait.feasible:
+        return (0 if fine else 1, float(gait.cost))
+    return (2, -float(gait.solver["worst_margin"]))
+
+
 def optimize_multistart(
     problem: StepProblem,
     *,
@@ -100,13 +120,18 @@ def optimize_multistart(
     seed: int = 0,
     warm: Sequence[np.ndarray] = (),
     maxiter: int = 200,
+    refine: int = 10,
 ) -> cyclic.CyclicGait:
     """The best optimum over `start_points` and the ``warm`` starts (neighbours' optima).
 
+    Best: consistent on the grid ``refine`` times finer (`consistent`) and feasible first, then
+    feasible at the nodes only, each by the lower C_Gamma (the first run of equal ones); among
+    infeasible runs the larger worst margin. ``refine`` <= 1: by the nodes alone (`better`).
     The returned gait's ``solver["multistart"]`` reports every start: its label (``start-j`` or
-    ``warm-i``), cost, feasibility and iterations, and the spread of the feasible local optima
-    (best, median, worst C_Gamma, how many reached the best within 0.5 %). Its
-    ``solver["wall_time_s"]`` is the whole multi-start's.
+    ``warm-i``), cost, feasibility, fine-grid verdict and iterations, how many feasible optima
+    are consistent, and the spread of the feasible local optima (best, median, worst C_Gamma,
+    how many reached the best within 0.5 %). Its ``solver["wall_time_s"]`` is the whole
+    multi-start's.
     """
     runs: list[tuple[str, cyclic.CyclicGait]] = []
     for i, x in enumerate(warm):
@@ -115,10 +140,9 @@ def optimize_multistart(
             runs.append((f"warm-{i}", cyclic.optimize(problem, x, maxiter=maxiter)))
     for j, x in enumerate(start_points(problem, starts, seed=seed)):
         runs.append((f"start-{j}", cyclic.optimize(problem, x, maxiter=maxiter)))
-    best, label = None, ""
-    for name, gait in runs:
-        if better(best, gait) is gait:
-            best, label = gait, name
+    fine = [consistent(g, refine) for _, g in runs]
+    at = min(range(len(runs)), key=lambda i: (_rank(runs[i][1], fine[i]), i))
+    label, best = runs[at]
     costs = np.array([g.cost for _, g in runs if g.feasible])
     report: dict[str, Any] = {
         "starts": int(starts),
@@ -130,12 +154,15 @@ def optimize_multistart(
                 "start": n,
                 "C_Gamma": float(g.cost),
                 "feasible": bool(g.feasible),
+                "fine_check_passed": f,
                 "iterations": int(g.solver["iterations"]),
                 "wall_time_s": float(g.solver["wall_time_s"]),
             }
-            for n, g in runs
+            for (n, g), f in zip(runs, fine, strict=True)
         ],  # fmt: skip
         "feasible": int(costs.size),
+        "refine": int(refine),
+        "consistent": sum(1 for f in fine if f),
     }
     if costs.size:
         report.update(
