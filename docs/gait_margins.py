@@ -2,7 +2,8 @@
 
 Do they hold once the optimiser keeps a margin at the take-off and at the heel's landing?
 
-    .venv/bin/python docs/gait_margins.py [--sweep kaddar9_cyclic_speed.csv] [-o out.csv]
+    .venv/bin/python docs/gait_margins.py [--sweep kaddar9_cyclic_speed.csv] \
+        [--only active:0:2.2] [-o out.csv]
 
 For every committed optimum that passes its fine-grid re-check and fails under ``wbc-soft``
 (the default controller on flat feet; ``results/kaddar9_cyclic_{speed,spring,kscan}.csv``):
@@ -65,6 +66,10 @@ def _variables(name: str, row: dict) -> np.ndarray:
     raise KeyError((name, row["arms"], row["speed"], row["k"]))
 
 
+def _key(arms: str, k: str, speed: str) -> tuple[str, float, float]:
+    return arms, round(float(k), 9), round(float(speed), 9)
+
+
 def _attempt(name, row, x, takeoff_margin, landing_decel) -> tuple[dict, np.ndarray, bool]:
     arms, speed, k = row["arms"], float(row["speed"]), float(row["k"])
     problem = cyclic.problem_for(
@@ -103,11 +108,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("-o", "--output", default=str(REPO / "results" / "kaddar9_gait_margins.csv"))
     ap.add_argument("--sweep", action="append", choices=SWEEPS, help="only these (default: all)")
+    ap.add_argument(
+        "--only", action="append", metavar="ARMS:K:SPEED", help="only these optima (default: all)"
+    )
     args = ap.parse_args()
+    only = {_key(*o.split(":")) for o in args.only or ()}
     rows_out = []
     for name in args.sweep or SWEEPS:
         for row in csv.DictReader((REPO / "results" / name).open()):
             if row["fine_check_passed"] != "True" or row["replay_wbcs_passed"] == "True":
+                continue
+            if only and _key(row["arms"], row["k"], row["speed"]) not in only:
                 continue
             x = _variables(name, row)
             if row["replay_wbcs_cause"] == "missed_event":
