@@ -60,14 +60,13 @@ def run_start(task: tuple) -> dict:
     t0 = time.perf_counter()
     problem = sweep.cyclic_problem(params)
     gait = cyclic.optimize(problem, np.asarray(x, float), maxiter=int(params.get("maxiter", 200)))
-    fine = ""
-    if gait.feasible:
-        fine = bool(gait.trajectory().provenance.solver["fine_check"]["passed"])
+    fine = ms.consistent(gait)  # None when infeasible at the nodes
     return {
         "sweep": name, "arms": params["arms"], "k": float(params.get("k", 0.0)),
         "speed": float(params["speed"]), "start": label, "feasible": bool(gait.feasible),
         "C_Gamma": float(gait.cost) if gait.feasible else "", "C_Gamma_committed": committed,
-        "fine_check_passed": fine, "wall_time_s": time.perf_counter() - t0,
+        "fine_check_passed": "" if fine is None else fine,
+        "wall_time_s": time.perf_counter() - t0,
     }  # fmt: skip
 
 

@@ -86,14 +86,13 @@ def hypercube_points(n: int, *, first: int, seed: int = 0) -> np.ndarray:
 
 
 def better(a: cyclic.CyclicGait | None, b: cyclic.CyclicGait) -> cyclic.CyclicGait:
-    """The better of two optima: feasible first, then the lower C_Gamma, else the larger margin."""
+    """The better of two optima by the nodes alone (`_rank` without the fine grid).
+
+    Feasible first, then the lower C_Gamma, else the larger worst margin; ``a`` on a tie.
+    """
     if a is None:
         return b
-    if a.feasible != b.feasible:
-        return a if a.feasible else b
-    if a.feasible:
-        return a if a.cost <= b.cost else b
-    return a if a.solver["worst_margin"] >= b.solver["worst_margin"] else b
+    return a if _rank(a, None) <= _rank(b, None) else b
 
 
 def consistent(gait: cyclic.CyclicGait, refine: int = 10) -> bool | None:
