@@ -48,7 +48,12 @@ FIELDS = (
 
 
 def _variables(name: str, row: dict) -> np.ndarray:
-    """The committed optimum's variables.
+    """The committed optimum's variables (`_point`'s)."""
+    return np.array(_point(name, row)["state"]["x"])
+
+
+def _point(name: str, row: dict) -> dict:
+    """The committed optimum's stored point (its params, result and state).
 
     The stored point of the row's arms, speed and k whose cost is the row's.
     """
@@ -62,7 +67,7 @@ def _variables(name: str, row: dict) -> np.ndarray:
             and abs(float(res.get("C_Gamma", np.nan)) - float(row["C_Gamma"])) <= 1e-6
         )
         if same:
-            return np.array(rec["state"]["x"])
+            return rec
     raise KeyError((name, row["arms"], row["speed"], row["k"]))
 
 

@@ -36,14 +36,17 @@ import time
 from multiprocessing import Pool
 from pathlib import Path
 
+import numpy as np
+
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "docs"))
 
-from gait_margins import SWEEPS, _key, _variables  # noqa: E402
+from gait_margins import SWEEPS, _key, _point  # noqa: E402
 
 import replay  # noqa: E402
 from gaitsim import atomic  # noqa: E402
+from gaitsim.app import sweep  # noqa: E402
 from gaitsim.gaits import cyclic  # noqa: E402
 
 TIMECONSTS = (0.0025, 0.00125, 0.000625, 0.0003125)  # s; the model's is 0.01
@@ -66,12 +69,14 @@ FIELDS = (
 )  # fmt: skip
 
 
-def _replays(job: tuple[str, dict]) -> list[dict]:
-    """Every contact and controller of one committed optimum."""
+def _replays(job: tuple) -> list[dict]:
+    """Every contact and controller of one committed optimum (sweep, row, contacts, controllers)."""
     name, row, timeconsts, controllers = job
     arms, speed, k = row["arms"], float(row["speed"]), float(row["k"])
-    problem = cyclic.problem_for(arms, speed=speed, k=k)
-    traj = cyclic.optimize(problem, _variables(name, row), maxiter=0).trajectory(refine=10)
+    point = _point(name, row)  # the stored optimum: its params and variables
+    problem = sweep.cyclic_problem(point["params"])
+    x = np.asarray(point["state"]["x"], float)
+    traj = cyclic.optimize(problem, x, maxiter=0).trajectory(refine=10)
     rows = []
     for tc in timeconsts:
         for controller in controllers:
