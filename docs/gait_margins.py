@@ -35,6 +35,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 import replay  # noqa: E402
+
+#: the re-anchoring of the committed rows: at each step's start only (before issue 16's
+#: re-anchor at the toe impact became the default, `replay.ReplayOptions.reanchor`)
+REANCHOR = "step"
 from gaitsim import atomic  # noqa: E402
 from gaitsim.gaits import cyclic  # noqa: E402
 
@@ -97,7 +101,7 @@ def _attempt(name, row, x, takeoff_margin, landing_decel) -> tuple[dict, np.ndar
         out["fine_check_passed"] = bool(fine["passed"])
         out["takeoff_velocity"] = float(fine["checks"]["takeoff"]["worst"])
         if fine["passed"]:
-            res = replay.replay(traj, steps=10)
+            res = replay.replay(traj, steps=10, reanchor=REANCHOR)
             slips = [c.worst for c in res.checks if c.name == "no_slip"]
             held = bool(res.passed)
             out["wbcs_passed"] = held

@@ -83,7 +83,8 @@ def run_one(config: tuple[float, float, float, int], warm: dict) -> dict:
             raise RuntimeError(f"generate {config} failed: {gen.stderr.strip()}")
         r = json.loads(rep.read_text())
         val = _gaitsim("validate", str(gait), "--out", str(Path(tmp) / "val"), "--no-video",
-                       "--no-rrd", "--json")  # fmt: skip
+                       "--no-rrd", "--json", "--reanchor", "step")  # fmt: skip
+        # (--reanchor step: the committed rows' controller, before the toe-impact re-anchor)
         if val.returncode not in (0, 1):
             raise RuntimeError(f"validate {config} failed: {val.stderr.strip()}")
     v = json.loads(val.stdout)

@@ -10,11 +10,13 @@ For every committed optimum that passes its fine-grid re-check and fails under `
 under it (a control group), the committed step is replayed for 10 steps on stiffer feet-floor
 contacts (``contact_timeconst`` 2.5, 1.25, 0.625 and 0.3125 ms, each at a physics step of a
 twentieth of it, the model's ratio: 10 ms at 0.5 ms) under the rigid-contact whole-body QP
-``wbc`` and under ``wbc-soft``. A row per optimum, contact and controller. The same replays
-from the CLI:
+``wbc`` and under ``wbc-soft``, seated (`replay.ReplayOptions.seat`: the front heel's contact
+sphere, 0.1-0.17 mm in the floor in the reference's own state, put on it; ``--no-seat``: the
+reference's own state) and re-anchored at each step's start and toe impact (the default). A
+row per optimum, contact and controller. The same replays from the CLI:
 
     gaitsim validate gait.npz --controller wbc --contact-timeconst 0.000625 \
-        --timestep 0.00003125
+        --timestep 0.00003125 --seat
 
 Each replay takes 1-15 s on one core (the stiffest, 0.3125 ms at 15.6 us, the longest). The
 committed rows: ``results/kaddar9_rigid_limit.csv`` by the command above without options, and
@@ -64,14 +66,14 @@ CONTROLS = (
 )
 FIELDS = (
     "sweep", "arms", "k", "speed", "C_Gamma", "wbcs_cause_committed", "contact_timeconst_ms",
-    "timestep_ms", "controller", "passed", "steps_completed", "worst_slip_mm", "failed_checks",
-    "first_failure", "wall_time_s",
+    "timestep_ms", "controller", "seat", "reanchor", "passed", "steps_completed", "worst_slip_mm",
+    "failed_checks", "first_failure", "wall_time_s",
 )  # fmt: skip
 
 
 def _replays(job: tuple) -> list[dict]:
     """Every contact and controller of one committed optimum (sweep, row, contacts, controllers)."""
-    name, row, timeconsts, controllers = job
+    name, row, timeconsts, controllers, seated = job
     arms, speed, k = row["arms"], float(row["speed"]), float(row["k"])
     point = _point(name, row)  # the stored optimum: its params and variables
     problem = sweep.cyclic_problem(point["params"])
@@ -82,8 +84,9 @@ def _replays(job: tuple) -> list[dict]:
         for controller in controllers:
             t0 = time.perf_counter()
             res = replay.replay(
-                traj, steps=10, controller=controller, contact_timeconst=tc, timestep=tc / 20
-            )
+                traj, steps=10, controller=controller, contact_timeconst=tc, timestep=tc / 20,
+                seat=seated,
+            )  # fmt: skip
             failed = res.failed_checks()
             first = failed[0] if failed else None
             slips = [c.worst for c in res.checks if c.name == "no_slip"]
@@ -92,7 +95,8 @@ def _replays(job: tuple) -> list[dict]:
                 "C_Gamma": float(row["C_Gamma"]),
                 "wbcs_cause_committed": row["replay_wbcs_cause"] or "holds",
                 "contact_timeconst_ms": 1e3 * tc, "timestep_ms": 1e3 * tc / 20,
-                "controller": controller, "passed": bool(res.passed),
+                "controller": controller, "seat": seated, "reanchor": res.options.reanchor,
+                "passed": bool(res.passed),
                 "steps_completed": res.steps_completed,
                 "worst_slip_mm": round(1e3 * max(slips, default=0.0), 3),
                 "failed_checks": " ".join(sorted({c.name for c in failed})),
@@ -117,8 +121,13 @@ def main() -> None:
         help=f"contact time constants, s (default: {' '.join(map(str, TIMECONSTS))})",
     )  # fmt: skip
     ap.add_argument("--controller", action="append", choices=CONTROLLERS, help="(default: both)")
+    ap.add_argument(
+        "--no-seat", dest="seat", action="store_false",
+        help="start from the reference's own state, the front heel's sphere up to 0.17 mm in"
+        " the floor (default: seated, `replay.ReplayOptions.seat`)",
+    )  # fmt: skip
     args = ap.parse_args()
-    spec = (tuple(args.timeconst or TIMECONSTS), tuple(args.controller or CONTROLLERS))
+    spec = (tuple(args.timeconst or TIMECONSTS), tuple(args.controller or CONTROLLERS), args.seat)
     only = {_key(*o.split(":")) for o in args.only or ()}
     control = {(name, _key(arms, k, speed)) for name, arms, k, speed in CONTROLS}
     jobs = []

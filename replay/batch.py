@@ -158,11 +158,12 @@ def replay_batch(
     chunk: int = 512,
     control_every: int = 1,
     controller: str = "auto",
-    reanchor: bool = True,
+    reanchor: str | bool = "support",
     log_inputs: bool = False,
     timestep: float | None = None,
     contact_timeconst: float | None = None,
     wbc_weights: WbcWeights | None = None,
+    seat: bool = False,
 ) -> BatchResult:
     """Replays one perturbed copy of ``trajectory`` per perturbation, all in one batch.
 
@@ -185,6 +186,7 @@ def replay_batch(
         timestep: `replay.ReplayOptions.timestep`.
         contact_timeconst: `replay.ReplayOptions.contact_timeconst`.
         wbc_weights: `replay.ReplayOptions.wbc_weights`.
+        seat: `replay.ReplayOptions.seat`.
 
     Returns:
         The `BatchResult`.
@@ -204,6 +206,7 @@ def replay_batch(
         timestep=timestep,
         contact_timeconst=contact_timeconst,
         wbc_weights=wbc_weights,
+        seat=seat,
     )
     perts = [Perturbation() if p is None else p for p in perturbations]
     n = len(perts)
@@ -228,6 +231,7 @@ def replay_batch(
                 timestep=timestep,
                 contact_timeconst=contact_timeconst,
                 wbc_weights=wbc_weights,
+                seat=seat,
             )
             for lo in range(0, n, chunk)
         ]
@@ -278,7 +282,7 @@ def _run(trajectory, perts, options, record, nthread, wall0, log_inputs) -> Batc
         if id(m) not in scratch:  # one MjData per distinct model (not one per copy)
             scratch[id(m)] = mujoco.MjData(m)
         d = scratch[id(m)]
-        initial_state(trajectory, sims[i], d, p)
+        initial_state(trajectory, sims[i], d, p, seated=options.seat)
         mujoco.mj_getState(m, d, states[i], _STATE)
     backend = BatchBackend([b.model for b in sims], states, nthread)
     view = None if own.all() else BatchView(nominal.model, len(perts), nthread)

@@ -125,7 +125,8 @@ class Engine:
         self.active = np.ones(n, bool)
         self.impacted = np.zeros(n, bool)  # the passive impact of the current step happened
         # the base-tracking controllers' reference hip x, moved to the actual foothold per step
-        self.reanchor = options.reanchor and options.controller in BASE_TRACKING
+        self.reanchor = options.reanchor != "off" and options.controller in BASE_TRACKING
+        self.reanchor_impact = self.reanchor and options.reanchor == "support"
         self.shift = np.zeros(n)
         self.pushed = np.array([p is None or p.push_impulse == 0.0 for p in perturbations])
         self.push_step = np.array([0 if p is None else p.push_step for p in perturbations])
@@ -304,6 +305,9 @@ class Engine:
                 self.start[i] = t_now[i] - imp.resume()  # the reference resumes after it
             if hit.any():
                 be.forward(g[hit])
+                if self.reanchor_impact:  # the single support's hip over the actual heel
+                    sid, x_ref = st.foothold
+                    self.shift[g[hit]] = be.fields["site_xpos"][g[hit], sid, 0] - x_ref
             go &= ~hit  # tested again at the next pass, before they are stepped
             missed = go & ~self.impacted[g] & (tau > imp.t + _LATE_FRACTION * st.duration)
             go &= ~missed

@@ -113,6 +113,8 @@ def _survived(trajectory, pushes, options, push_step, push_phase, nthread) -> li
         reanchor=options.reanchor,
         timestep=options.timestep,
         contact_timeconst=options.contact_timeconst,
+        wbc_weights=options.wbc_weights,
+        seat=options.seat,
     )
     return [c.survived for c in run.copies]
 

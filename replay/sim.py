@@ -28,12 +28,16 @@ from replay.perturb import Perturbation, perturb_model, perturb_state
 from replay.record import derive
 from replay.reset import solve_reset
 from replay.run_checks import segments, simulation_checks, takeoffs
+from replay.seat import seat
 from replay.steps import phase_variable
 from replay.wbc import WbcWeights, default_task_gains, default_weights
 
 __all__ = ["ReplayOptions", "ReplayResult", "Simulated", "replay", "simulate"]
 
 CONTROLLERS = ("auto", "computed-torque", "feedforward", "wbc", "wbc-soft")
+#: when the whole-body controllers move the reference to the actual foothold
+#: (`ReplayOptions.reanchor`)
+REANCHOR = ("support", "step", "off")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,15 +88,26 @@ class ReplayOptions:
             double-support slips vanish as the contact stiffens).
         reanchor: for the controllers that track the floating base (``"wbc"``,
             ``"wbc-soft"``): each step's reference is moved horizontally to where its stance
-            point actually stands at the step's start (the front heel that landed, a point
-            foot), so the hip is tracked over the actual foothold and not over the reference's.
-            Without it, a foot placed a few millimetres short makes the base task pull the hip
-            towards a point the legs cannot reach, and the error grows with every step
-            (measured on kaddar9: see its card). The joint-space controllers do not read the
-            reference's hip position; for them it changes nothing.
+            point actually stands, so the hip is tracked over the actual foothold and not over
+            the reference's. ``"support"`` (the default; also True): at the step's start (the
+            front heel that landed, a point foot) and again after the step's passive impact
+            (kaddar9's toe impact, where the single support begins: the front heel may have
+            slid in the double support); ``"step"``: at the step's start only; ``"off"`` (also
+            False): never, for comparison. Without it, a foot placed a few millimetres short
+            makes the base task pull the hip towards a point the legs cannot reach, and the
+            error grows with every step; a heel that slid in the double support leaves the
+            single support's hip, and the swing heel's landing, that far off (measured on
+            kaddar9: see its card). The joint-space controllers do not read the reference's hip
+            position; for them it changes nothing.
         wbc_weights: the whole-body controllers' weights and contact gains
             (`replay.wbc.WbcWeights`); None (the default): `replay.wbc.default_weights`. The
             result's options give the weights used.
+        seat: start with the first phase's held contact geoms on the floor, not in it
+            (`replay.seat`: a pitched foot's contact sphere lies up to r (1 − cos θ) below its
+            site, 0.17 mm on kaddar9's front heel at 2.1 m/s). For stiff contacts
+            (``contact_timeconst`` well below the model's), where that penetration is a large
+            initial force; default False: on the models' own soft contacts it held fewer
+            committed gaits (kaddar9's card).
     """
 
     steps: int = 10
@@ -105,16 +120,23 @@ class ReplayOptions:
     perturbation: Perturbation | None = None
     controller: str = "auto"
     control_every: int = 1
-    reanchor: bool = True
+    reanchor: str | bool = "support"
     timestep: float | None = None
     contact_timeconst: float | None = None
     wbc_weights: WbcWeights | None = None
+    seat: bool = False
 
     def __post_init__(self) -> None:
         if self.clock not in ("auto", "time", "phase"):
             raise TrajectoryError(f"clock must be 'auto', 'time' or 'phase', got {self.clock!r}")
-        if not isinstance(self.reanchor, bool):
-            raise TrajectoryError(f"reanchor must be True or False, got {self.reanchor!r}")
+        if isinstance(self.reanchor, bool):  # True: the default, False: none
+            object.__setattr__(self, "reanchor", "support" if self.reanchor else "off")
+        if self.reanchor not in REANCHOR:
+            raise TrajectoryError(
+                f"reanchor must be one of {list(REANCHOR)} (or True, False), got {self.reanchor!r}"
+            )
+        if not isinstance(self.seat, bool):
+            raise TrajectoryError(f"seat must be True or False, got {self.seat!r}")
         if self.controller not in CONTROLLERS:
             raise TrajectoryError(
                 f"controller must be one of {list(CONTROLLERS)}, got {self.controller!r}"
@@ -275,6 +297,7 @@ class ReplayResult:
                     "controller": self.options.controller,
                     "control_every": self.options.control_every,
                     "reanchor": self.options.reanchor,
+                    "seat": self.options.seat,
                     "timestep": self.options.timestep,
                     "contact_timeconst": self.options.contact_timeconst,
                     "wbc_weights": dataclasses.asdict(self.options.wbc_weights),
@@ -366,16 +389,24 @@ def load_bipeds(
 
 
 def initial_state(
-    trajectory: GaitTrajectory, biped: models.Biped, data: mujoco.MjData, pert
+    trajectory: GaitTrajectory,
+    biped: models.Biped,
+    data: mujoco.MjData,
+    pert,
+    *,
+    seated: bool = False,
 ) -> None:
     """Writes the reference's initial state into ``data``, with the perturbation's noise.
 
-    Only the state is written (what `mujoco.mj_getState` reads); the backends compute its
-    stages themselves.
+    With ``seated`` (`ReplayOptions.seat`) the configuration is seated on the floor first
+    (`replay.seat`), before the noise. Only the state is written (what `mujoco.mj_getState`
+    reads); the backends compute its stages themselves.
     """
     mujoco.mj_resetData(biped.model, data)
     data.qpos[:] = trajectory.qpos[0]
     data.qvel[:] = trajectory.qvel[0]
+    if seated:
+        seat(biped, data, trajectory.phases[0].contacts)
     if pert is not None and not pert.is_identity():
         perturb_state(biped, data, pert, stance=trajectory.phases[0].contacts)
 
@@ -526,7 +557,7 @@ def simulate(trajectory: GaitTrajectory, options: ReplayOptions) -> Simulated:
     options = resolved(options, trajectory, nominal)
     mu = dynamics.floor_friction(nominal)
     data = mujoco.MjData(biped.model)
-    initial_state(trajectory, biped, data, pert)
+    initial_state(trajectory, biped, data, pert, seated=options.seat)
     own = pert is None or (pert.mass_scale == 1.0 and pert.inertia_scale == 1.0)
     view = None if own else SingleBackend(nominal.model, mujoco.MjData(nominal.model))
     control = ControlSet(

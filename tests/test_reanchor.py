@@ -70,6 +70,45 @@ def test_reanchored_whole_body_control_holds_a_gait_the_reference_footholds_lose
     assert not ct.passed and "missed impact" in ct.failure
 
 
-def test_reanchor_must_be_a_bool():
-    with pytest.raises(TrajectoryError, match="reanchor must be True or False"):
+def test_the_single_support_is_reanchored_where_the_heel_stands_after_the_toe_impact(active_09):
+    """``reanchor="support"`` (the default) moves the reference again at the toe impact, to the
+    front heel's actual x (it may slide in the double support); ``"step"`` keeps the step's
+    start shift (0 in step 0). Before the impact both runs are the same run."""
+    biped = models.load_model(active_09.model, **active_09.variant)
+    x = biped.root_index("x")
+    sid, heel_ref = StepInfo.make(active_09, 0, biped, "auto").foothold
+    heel = biped.model.site(sid).name
+    runs = {
+        mode: replay.replay(active_09, steps=1, controller="wbc-soft", reanchor=mode)
+        for mode in ("support", "step")
+    }
+    assert runs["support"].options.reanchor == "support"
+    imp = next(r for r in runs["support"].resets if r.mode == "impact" and r.step == 0)
+    assert next(r for r in runs["step"].resets if r.mode == "impact").time == imp.time
+    i = int(np.searchsorted(runs["support"].t, imp.time, side="right"))  # first sample after
+    assert np.array_equal(runs["support"].qpos[:i], runs["step"].qpos[:i])
+    slid = runs["support"].contact_points[heel][i - 1, 0] - heel_ref
+    assert abs(slid) > 1e-6  # the heel moved in the double support
+    moved = runs["support"].qpos_ref[i, x] - runs["step"].qpos_ref[i, x]
+    assert moved == pytest.approx(slid, abs=1e-12)
+
+
+def test_reanchor_is_support_step_or_off():
+    assert replay.ReplayOptions(reanchor=True).reanchor == "support"
+    assert replay.ReplayOptions(reanchor=False).reanchor == "off"
+    with pytest.raises(TrajectoryError, match="reanchor must be one of"):
         replay.ReplayOptions(reanchor=1)
+    with pytest.raises(TrajectoryError, match="reanchor must be one of"):
+        replay.ReplayOptions(reanchor="impact")
+
+
+def test_reanchored_at_the_toe_impact_a_gait_holds_that_slips_without(committed_optimum):
+    """Passive arms at 1.5 m/s under `wbc-soft`: re-anchored at each step's start only, a held
+    point slips more than 2 mm; re-anchored again at the toe impact (the default) it holds
+    every check for 10 steps (the card's "Re-anchored at the toe impact")."""
+    gait = committed_optimum("passive", 1.5)
+    held = replay.replay(gait, steps=10, controller="wbc-soft")
+    assert held.options.reanchor == "support" and held.passed, held.failed_checks()
+    slipped = replay.replay(gait, steps=10, controller="wbc-soft", reanchor="step")
+    assert not slipped.passed
+    assert "no_slip" in {c.name for c in slipped.failed_checks()}

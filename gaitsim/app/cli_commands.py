@@ -196,6 +196,7 @@ def _replay_options(args: argparse.Namespace):
         reanchor=args.reanchor,
         timestep=args.timestep,
         contact_timeconst=args.contact_timeconst,
+        seat=args.seat,
     )
 
 
@@ -356,11 +357,26 @@ def replay_arguments(p: argparse.ArgumentParser) -> None:
         " verdict that changes with it is the soft contact's (default: the model's)",
     )
     p.add_argument(
+        "--reanchor",
+        choices=("support", "step", "off"),
+        default="support",
+        help="whole-body controllers: track the hip over the actual foothold from each step's"
+        " start and again after its toe impact (support, the default), from the step's start"
+        " only (step), or over the reference's footholds (off), for comparison",
+    )
+    p.add_argument(
+        "--seat",
+        action="store_true",
+        help="start with the held feet's contact geoms on the floor, not in it (a pitched"
+        " foot's sphere lies below its site): for stiff --contact-timeconst (default: the"
+        " reference's own state)",
+    )
+    p.add_argument(
         "--no-reanchor",
         dest="reanchor",
-        action="store_false",
-        help="whole-body controllers: track the hip over the reference's footholds, not over"
-        " the actual ones, for comparison (default: over the actual footholds)",
+        action="store_const",
+        const="off",
+        help="the same as --reanchor off",
     )
 
 
