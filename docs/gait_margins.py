@@ -35,12 +35,12 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 import replay  # noqa: E402
+from gaitsim import atomic  # noqa: E402
+from gaitsim.gaits import cyclic  # noqa: E402
 
 #: the re-anchoring of the committed rows: at each step's start only (before issue 16's
 #: re-anchor at the toe impact became the default, `replay.ReplayOptions.reanchor`)
 REANCHOR = "step"
-from gaitsim import atomic  # noqa: E402
-from gaitsim.gaits import cyclic  # noqa: E402
 
 SWEEPS = ("kaddar9_cyclic_speed.csv", "kaddar9_cyclic_spring.csv", "kaddar9_cyclic_kscan.csv")
 FIELDS = (

@@ -18,7 +18,7 @@ row per optimum, contact and controller. The same replays from the CLI:
     gaitsim validate gait.npz --controller wbc --contact-timeconst 0.000625 \
         --timestep 0.00003125 --seat
 
-Each replay takes 1-15 s on one core (the stiffest, 0.3125 ms at 15.6 us, the longest). The
+Each replay takes 1-29 s on one core (the stiffest, 0.3125 ms at 15.6 us, the longest). The
 committed rows: ``results/kaddar9_rigid_limit.csv`` by the command above without options, and
 ``results/kaddar9_rigid_limit_stiffest.csv`` by
 

@@ -61,7 +61,6 @@ def test_the_unseated_start_loads_the_heel_with_body_weights_on_a_stiff_contact(
     """With the reference's own torques, MuJoCo's forces at the initial state: unseated, the
     heel sphere's 0.17 mm in a 0.625 ms contact carries several body weights (the reference
     asks 0.65 W); seated, the heel touches and carries no force before it is loaded."""
-    weight = None
     heel = {}
     for seated in (False, True):
         biped, d = _state(active_21)
