@@ -173,8 +173,12 @@ class Engine:
         self.start[i] = t
         self.impacted[i] = False
         if self.reanchor and self.k[i] < self.options.steps:  # `ReplayOptions.reanchor`
-            sid, x_ref = self.info(int(self.k[i])).foothold
-            self.shift[i] = self.backend.fields["site_xpos"][i, sid, 0] - x_ref
+            self._anchor(np.array([i]), self.info(int(self.k[i])))
+
+    def _anchor(self, ids: np.ndarray, st: StepInfo) -> None:
+        """Moves copies ``ids``' reference hip x over their step's actual foothold."""
+        sid, x_ref = st.foothold
+        self.shift[ids] = self.backend.fields["site_xpos"][ids, sid, 0] - x_ref
 
     def run(self) -> list[CopyRun]:
         """Steps every copy until it completes its steps or ends early."""
@@ -306,8 +310,7 @@ class Engine:
             if hit.any():
                 be.forward(g[hit])
                 if self.reanchor_impact:  # the single support's hip over the actual heel
-                    sid, x_ref = st.foothold
-                    self.shift[g[hit]] = be.fields["site_xpos"][g[hit], sid, 0] - x_ref
+                    self._anchor(g[hit], st)
             go &= ~hit  # tested again at the next pass, before they are stepped
             missed = go & ~self.impacted[g] & (tau > imp.t + _LATE_FRACTION * st.duration)
             go &= ~missed

@@ -47,20 +47,20 @@ def held_geoms(biped: models.Biped, sites: Sequence[str]) -> list[tuple[int, int
     collision geom whose centre is nearest to the site at the model's reference pose.
     """
     m = biped.model
-    d = mujoco.MjData(m)
-    mujoco.mj_kinematics(m, d)
+    d = None
     pairs = []
     for site in sites:
-        side = biped.side_of(site)
-        geoms = (biped.contact_geoms or biped.contact_sites)[side]
+        geoms = (biped.contact_geoms or biped.contact_sites)[biped.side_of(site)]
         sid = m.site(site).id
         if site in geoms:
-            gid = m.geom(site).id
-        else:
-            ids = [m.geom(g).id for g in geoms]
-            gap = [np.linalg.norm(d.geom_xpos[g] - d.site_xpos[sid]) for g in ids]
-            gid = ids[int(np.argmin(gap))]
-        pairs.append((sid, gid))
+            pairs.append((sid, m.geom(site).id))
+            continue
+        if d is None:  # the reference pose, once, and only for a user's feet
+            d = mujoco.MjData(m)
+            mujoco.mj_kinematics(m, d)
+        ids = [m.geom(g).id for g in geoms]
+        gap = [np.linalg.norm(d.geom_xpos[g] - d.site_xpos[sid]) for g in ids]
+        pairs.append((sid, ids[int(np.argmin(gap))]))
     return pairs
 
 
@@ -75,48 +75,44 @@ def seat(biped: models.Biped, data: mujoco.MjData, sites: Sequence[str]) -> floa
     m = biped.model
     floor = m.geom(biped.floor_geom).id
     pairs = held_geoms(biped, sites)
-    held = {gid for _, gid in pairs}
+    held = list(dict.fromkeys(g for _, g in pairs))  # one distance per geom (box feet)
     fromto = np.zeros(6)
     jac, mass = np.zeros((3, m.nv)), np.zeros((m.nv, m.nv))
-    mujoco.mj_kinematics(m, data)
-    x_held = {sid: float(data.site_xpos[sid][0]) for sid, _ in pairs}
-    others = [  # the other foot geoms at the floor keep their height (those in the air: free)
-        g
-        for g in (m.geom(n).id for n in biped.all_contact_geoms)
-        if g not in held and mujoco.mj_geomDistance(m, data, floor, g, _DIST_MAX, fromto) < _NEAR
-    ]
-    kept = {g: float(data.geom_xpos[g][2]) for g in others}
     first = 0.0
     for it in range(_ITERATIONS):
         mujoco.mj_kinematics(m, data)
         mujoco.mj_comPos(m, data)
-        rows, rhs, dists = [], [], []
-        for gid in dict.fromkeys(g for _, g in pairs):  # one distance per geom (box feet)
-            dist = mujoco.mj_geomDistance(m, data, floor, gid, _DIST_MAX, fromto)
-            mujoco.mj_jac(m, data, jac, None, data.geom_xpos[gid], m.geom_bodyid[gid])
+        dists = [mujoco.mj_geomDistance(m, data, floor, g, _DIST_MAX, fromto) for g in held]
+        if it == 0:  # the targets: the sites' x and the other foot geoms at the floor
+            first = dists[int(np.argmax(np.abs(dists)))]
+            x_held = {sid: float(data.site_xpos[sid][0]) for sid, _ in pairs}
+            kept = {  # those in the air are free
+                g: float(data.geom_xpos[g][2])
+                for g in (m.geom(n).id for n in biped.all_contact_geoms)
+                if g not in held
+                and mujoco.mj_geomDistance(m, data, floor, g, _DIST_MAX, fromto) < _NEAR
+            }
+        if max(abs(v) for v in dists) <= TOLERANCE:
+            break
+        rows, rhs = [], []
+        for g, dist in zip(held, dists, strict=True):
+            mujoco.mj_jac(m, data, jac, None, data.geom_xpos[g], m.geom_bodyid[g])
             rows.append(jac[2].copy())
             rhs.append(-dist)
-            dists.append(dist)
         for sid, _ in pairs:
             mujoco.mj_jacSite(m, data, jac, None, sid)
             rows.append(jac[0].copy())
             rhs.append(x_held[sid] - data.site_xpos[sid][0])
-        for g in others:
+        for g, z in kept.items():
             mujoco.mj_jac(m, data, jac, None, data.geom_xpos[g], m.geom_bodyid[g])
             rows.append(jac[2].copy())
-            rhs.append(kept[g] - data.geom_xpos[g][2])
-        worst = float(np.max(np.abs(dists)))
-        if it == 0:
-            first = float(dists[int(np.argmax(np.abs(dists)))])
-            if worst <= TOLERANCE:
-                return first
-        elif worst <= TOLERANCE:
-            break
+            rhs.append(z - data.geom_xpos[g][2])
         a = np.array(rows)
         mujoco.mj_crb(m, data)
         mujoco.mj_fullM(m, data, mass)
         minv_at = np.linalg.solve(mass, a.T)
         dq = minv_at @ (np.linalg.pinv(a @ minv_at, rcond=1e-10) @ np.array(rhs))
         mujoco.mj_integratePos(m, data.qpos, dq, 1.0)
-    mujoco.mj_kinematics(m, data)
-    return first
+    else:
+        mujoco.mj_kinematics(m, data)  # the last step's positions
+    return float(first)

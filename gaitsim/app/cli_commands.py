@@ -296,7 +296,7 @@ def _cmd_robustness(args: argparse.Namespace, out) -> int:
 def replay_arguments(p: argparse.ArgumentParser) -> None:
     """Adds the `replay.ReplayOptions` options, their defaults taken from that dataclass."""
     from replay import ReplayOptions
-    from replay.sim import CONTROLLERS
+    from replay.sim import CONTROLLERS, REANCHOR
 
     def d(name: str):
         return default_of(ReplayOptions, name)
@@ -358,8 +358,8 @@ def replay_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--reanchor",
-        choices=("support", "step", "off"),
-        default="support",
+        choices=list(REANCHOR),
+        default=d("reanchor"),
         help="whole-body controllers: track the hip over the actual foothold from each step's"
         " start and again after its toe impact (support, the default), from the step's start"
         " only (step), or over the reference's footholds (off), for comparison",
