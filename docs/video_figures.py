@@ -17,7 +17,11 @@ On the demo of ``gaitsim bench --only validate`` (aoustin7, 10 steps, 150 frames
 4. ``look``: PSNR and mean absolute error (of 255) of ``"fxaa"`` and ``"none"`` frames against
    ``"msaa"`` frames of the same states, over all pixels and over the silhouette pixels (those
    that multisampling changes);
-5. ``features`` (run alone): the CPU time of ``mjr_render`` with the reflection, the skybox or
+5. ``grid``: milliseconds per frame of `replay._video_worker.Offscreen.render` (one process)
+   with MuJoCo's own 200 x 200 grid for the infinite floor and with the video's grid
+   (`replay._video_worker.plane_grids`), and how near the two frames are (PSNR, the share of
+   pixels that differ, the largest difference), for each antialiasing;
+6. ``features`` (run alone): the CPU time of ``mjr_render`` with the reflection, the skybox or
    the haze off, or the shadows on.
 
 Timings depend on the machine and its load; the load average is printed with them.
@@ -95,6 +99,36 @@ def parts(result) -> None:
         med = 1000 * np.median(rows, axis=0)
         cells = "  ".join(f"{n} {v:.2f}" for n, v in zip(PARTS, med, strict=True))
         print(f"parts {aa} ms/frame: {cells}  total {med.sum():.1f}")
+
+
+def grid(result) -> None:
+    """Prints `grid` (see the module): the floor's grid, MuJoCo's and the video's."""
+    for aa in worker.ANTIALIAS:
+        frames, ms = {}, {}
+        for name, cells in (("MuJoCo's grid", None), ("video's grid", worker.PLANE_CELLS)):
+            job = video._job(result, 640, 480, 30.0, 1.0, False, False, None, aa)
+            m, f = job.view.model, job.frames
+            data, out = mujoco.MjData(m), np.empty((480, 640, 3), np.uint8)
+            with worker.Offscreen(m, 640, 480, job.view.camera, aa, plane_cells=cells) as r:
+                seconds, shown = [], []
+                for rep in range(2):  # a warm-up pass, then the timed one
+                    for j in range(f.time.size):
+                        data.time, data.qpos[:], data.qvel[:] = f.time[j], f.qpos[j], f.qvel[j]
+                        mujoco.mj_forward(m, data)
+                        t0 = time.perf_counter()
+                        r.render(data, False, out)
+                        if rep:
+                            seconds.append(time.perf_counter() - t0)
+                            shown.append(out.copy())
+            frames[name], ms[name] = np.stack(shown).astype(float), 1000 * np.median(seconds)
+        a, b = frames.values()
+        err = np.abs(a - b)
+        psnr = 10 * np.log10(255**2 / np.mean(err**2))
+        times = ", ".join(f"{k} {v:.1f} ms/frame" for k, v in ms.items())
+        print(
+            f"grid {aa}: {times}; PSNR {psnr:.2f} dB, {(err.max(-1) > 0).mean():.2%} of the "
+            f"pixels differ, {(err.max(-1) > 2).mean():.4%} by more than 2, at most {err.max():.0f}"
+        )
 
 
 def features(result) -> None:
@@ -189,6 +223,7 @@ def main(which: str) -> None:
     look(result)
     encoder(result)
     parts(result)
+    grid(result)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import os
 import pickle
 import signal
@@ -33,12 +34,14 @@ from replay import fxaa
 
 __all__ = [
     "ANTIALIAS",
+    "PLANE_CELLS",
     "Frames",
     "Job",
     "Offscreen",
     "draw_overlay",
     "gl_context_class",
     "main",
+    "plane_grids",
     "prepare",
     "read_exact",
     "read_blob",
@@ -55,6 +58,8 @@ REQUEST = struct.Struct("<i")  # frame number
 ERROR = -1
 _FONT_SIZE = 0.04  # overlay text height as a fraction of the frame height
 _MAX_GEOM = 10_000
+PLANE_CELLS = 50  # cells across an infinite plane's grid (MuJoCo's own: mjMAXPLANEGRID)
+_MAX_PLANE_GRID = 200  # mjMAXPLANEGRID
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,16 +121,74 @@ def gl_context_class() -> type:
     return chosen
 
 
+def plane_grids(model: mujoco.MjModel, cells: int) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+    """Gives ``model``'s infinite planes a grid of ``cells`` squares across for their drawing.
+
+    MuJoCo draws an infinite plane (size 0 0) as a grid of mjMAXPLANEGRID x mjMAXPLANEGRID
+    (200 x 200) quads, 190 m across on these scenes, built when the OpenGL context is made from
+    the model's ``geom_size``; on a CPU renderer (Mesa llvmpipe) transforming and lighting its
+    160,000 vertices, drawn twice a frame (the floor, and its mask for the reflection) though
+    most lie outside the view, is ~40 % of a frame. Here each infinite plane is given, for the
+    context being made, the finite size of a grid at least as large, of ``cells`` squares
+    across, and its texture repeat is scaled so that its texture coordinates equal those of
+    MuJoCo's grid (`Offscreen.render` sets the returned repeats in the scene). The plane is
+    then drawn with the same pixels but for rounding: its lighting is uniform over a flat plane
+    (directional lights) but for a negligible specular term, and its texture and depth are
+    interpolated exactly on any grid. On the three scenes (demo frames, 640x480, FXAA) 0.5 % of
+    the pixels differ, by 1-2 levels almost all (PSNR 74.5 dB against MuJoCo's grid), for a
+    frame of ~14 ms against ~25 ms; with shadows 49 dB.
+
+    Args:
+        model: the scene; its ``geom_size`` is changed for its infinite planes: restore it
+            (from the returned copy) once the context is made, before the scene is updated,
+            so that MuJoCo still places the planes around the camera and draws their haze.
+        cells: squares across a plane's grid.
+
+    Returns:
+        (the ``geom_size`` before, {plane geom id: its texture repeat in the scene}).
+    """
+    saved = model.geom_size.copy()
+    zfar = model.vis.map.zfar * model.stat.extent
+    repeats: dict[int, np.ndarray] = {}
+    for i in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
+        if model.geom_size[i, 0] > 0 or model.geom_size[i, 1] > 0:
+            continue  # finite in a direction: MuJoCo's grid is its own
+        mat = model.geom_matid[i]
+        half, rep = np.empty(2), np.empty(2)
+        for k in range(2):
+            texrepeat = float(model.mat_texrepeat[mat, k]) if mat >= 0 else 0.0
+            # MuJoCo's grid spacing (mjMAXPLANEGRID cells) and the texture's period along k
+            step = 2 / texrepeat if texrepeat > 0 else 2.1 * zfar / (_MAX_PLANE_GRID - 2)
+            period = 2 / texrepeat if texrepeat > 0 else 2.0
+            # a whole number of texture periods, covering MuJoCo's grid (2.1 zfar + 2 step)
+            half[k] = math.ceil((1.05 * zfar + step) / period) * period
+            # a finite grid's texture coordinate runs 0..1 over 2 half, an infinite one x / 2
+            rep[k] = (texrepeat if texrepeat > 0 else 1.0) * half[k]
+        model.geom_size[i] = (half[0], half[1], half.min() / cells)
+        repeats[int(i)] = rep
+    return saved, repeats
+
+
 class Offscreen:
     """An offscreen MuJoCo renderer (the steps of `mujoco.Renderer`) of one process's model.
 
     With ``aa="msaa"`` the scene's multisampling (``<quality offsamples>``, MuJoCo's default 4)
     is kept. Otherwise the scene renders with one sample per pixel; ``"fxaa"`` reads the depth
-    too (0.3 ms) and antialiases the geometry's edges (`replay.fxaa`). The model is changed in
-    place (its ``offsamples`` and its offscreen buffer's size): pass this process's own copy.
+    too (0.3 ms) and antialiases the geometry's edges (`replay.fxaa`). Infinite planes are drawn
+    on a grid of ``plane_cells`` squares across (`plane_grids`; None: MuJoCo's own grid, the
+    pixels of `mujoco.Renderer`). The model is changed in place (its ``offsamples`` and its
+    offscreen buffer's size): pass this process's own copy.
     """
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str, aa: str):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        width: int,
+        height: int,
+        camera: str,
+        aa: str,
+        plane_cells: int | None = PLANE_CELLS,
+    ):
         if aa != "msaa":
             model.vis.quality.offsamples = 0
         # a buffer of the frame's size renders the same pixels, 5% faster than 1280x960
@@ -133,9 +196,17 @@ class Offscreen:
         self._model, self._aa = model, aa
         self._ctx = gl_context_class()(width, height)
         self._ctx.make_current()
-        self._con: mujoco.MjrContext | None = mujoco.MjrContext(
-            model, mujoco.mjtFontScale.mjFONTSCALE_150.value
-        )
+        self._planes: dict[int, np.ndarray] = {}
+        sizes = None
+        if plane_cells is not None:
+            sizes, self._planes = plane_grids(model, plane_cells)
+        try:
+            self._con: mujoco.MjrContext | None = mujoco.MjrContext(
+                model, mujoco.mjtFontScale.mjFONTSCALE_150.value
+            )
+        finally:
+            if sizes is not None:
+                model.geom_size[:] = sizes
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._con)
         self._scene = mujoco.MjvScene(model, maxgeom=_MAX_GEOM)
         self._option = mujoco.MjvOption()
@@ -159,6 +230,8 @@ class Offscreen:
                 mujoco.mjtCatBit.mjCAT_ALL.value,
                 self._scene,
             )
+        if self._planes:
+            self._set_plane_repeats()
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
         mujoco.mjr_render(self._rect, self._scene, self._con)
         if self._aa == "fxaa":
@@ -169,6 +242,18 @@ class Offscreen:
         else:
             self.read_colour()
             fxaa.flip(self._raw, out)
+
+    def _set_plane_repeats(self) -> None:
+        """Gives the scene's infinite planes the texture repeats of their grids (`plane_grids`)."""
+        left = len(self._planes)
+        geom = mujoco.mjtObj.mjOBJ_GEOM
+        for j in range(self._scene.ngeom):
+            g = self._scene.geoms[j]
+            if g.objtype == geom and g.objid in self._planes:
+                g.texrepeat[:] = self._planes[g.objid]
+                left -= 1
+                if not left:
+                    return
 
     def read_colour(self) -> None:
         """Reads the rendered colour buffer into the raw frame (bottom row first)."""

@@ -16,10 +16,12 @@ video is about twice as fast as with MuJoCo's 4x multisampling, and close to it 
 A render process spends 0.4-0.7 s (2 cores, Mesa llvmpipe) opening its OpenGL context and
 drawing its first frame, a fifth of the demo's video. `start_renderers` starts them before the
 states exist: `gaitsim validate` starts them before its replay, which runs on one core, and its
-video then renders at ~63 frames/s against ~55 with processes started for it (demo, 640x480,
-2 cores; `gaitsim bench --only validate`: ``render_fps``, ``render_fps_cold``). On 2 cores a
-frame costs ~26 ms of CPU in Mesa (a third of it the floor's reflection, which renders the scene
-twice) and ~2.7 ms in x264: the two render processes and the encoder fill both cores.
+video then renders at 67-81 frames/s against 56-66 with processes started for it (demo,
+640x480, 2 cores; `gaitsim bench --only validate`: ``render_fps``, ``render_fps_cold``). A
+frame costs ~17 ms of CPU in Mesa single-threaded (the floor's reflection, which renders the
+scene twice, ~5 ms of it) and ~2.7 ms in x264: the two render processes and the encoder fill
+both cores. The render processes draw an infinite floor on a coarser grid than MuJoCo's, with
+the same pixels but for rounding (`replay._video_worker.plane_grids`: 24-25 ms a frame before).
 
 Headless rendering needs an OpenGL context without a display. MuJoCo picks its GL backend from
 ``MUJOCO_GL`` when ``mujoco`` is first imported, and ``import gaitsim`` already imports it, so the
@@ -155,11 +157,13 @@ def render_frames(
     Antialiasing: ``"fxaa"`` renders one sample per pixel and blends the pixels along the
     geometry's edges afterwards (`replay.fxaa`); ``"msaa"`` renders with the scene's
     multisampling (``<visual><quality offsamples=.../>``, MuJoCo's default 4), the frames of
-    MuJoCo's own ``mujoco.Renderer`` bit for bit; ``"none"`` renders one sample per pixel as it
-    is. On the 150 frames of the demo (aoustin7, 640x480) against ``"msaa"``: ``"fxaa"`` PSNR
-    48.3 dB, mean absolute error 0.057 of 255 (4.09 on the 1.3 % of pixels multisampling
-    changes), ``"none"`` 46.6 dB, 0.059 (4.63); the video renders about twice as fast with
-    ``"fxaa"`` as with ``"msaa"`` on a CPU (Mesa llvmpipe, `docs/video_figures.py`).
+    MuJoCo's own ``mujoco.Renderer`` but for the rounding of the floor's coarser grid (0.4 % of
+    the pixels, by at most 2 levels of 255: `replay._video_worker.plane_grids`); ``"none"``
+    renders one sample per pixel as it is. On the 150 frames of the demo (aoustin7, 640x480)
+    against ``"msaa"``: ``"fxaa"`` PSNR 48.3 dB, mean absolute error 0.057 of 255 (4.09 on the
+    1.3 % of pixels multisampling changes), ``"none"`` 46.6 dB, 0.059 (4.63); the video renders
+    about twice as fast with ``"fxaa"`` as with ``"msaa"`` on a CPU (Mesa llvmpipe,
+    `docs/video_figures.py`).
 
     A frame depends only on its own state: the scene is updated twice per frame, because
     MuJoCo places an infinite plane around the camera of the previous update.

@@ -393,12 +393,97 @@ def _psnr(a: np.ndarray, b: np.ndarray) -> float:
     return float(10 * np.log10(255**2 / mse))
 
 
-def test_msaa_frames_are_mujoco_renderer_frames(replay_10, tmp_path):
+_OFFSCREEN = """
+import os, pickle, sys
+os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco, numpy as np
+from replay import _video_worker as worker
+m = pickle.loads(open(sys.argv[1], "rb").read())
+states = np.load(sys.argv[2])
+sizes = m.geom_size.copy()
+d = mujoco.MjData(m)
+frames = []
+out = np.empty((int(sys.argv[3]), int(sys.argv[4]), 3), np.uint8)
+with worker.Offscreen(m, out.shape[1], out.shape[0], "track", "msaa", plane_cells=None) as r:
+    assert np.array_equal(m.geom_size, sizes)
+    for state in states:
+        d.qpos[:], d.qvel[:] = state[: m.nq], state[m.nq :]
+        mujoco.mj_forward(m, d)
+        r.render(d, False, out)
+        frames.append(out.copy())
+np.save(sys.argv[5], np.stack(frames))
+"""
+
+
+def test_msaa_frames_are_mujoco_renderer_frames_but_for_the_floor_grid(replay_10, tmp_path):
+    """With MuJoCo's own grid for the infinite floor, the frames are `mujoco.Renderer`'s, pixel
+    for pixel; with the video's coarser grid (`_video_worker.plane_grids`) they differ from
+    them by rounding: under 1 % of the pixels, by at most 2 levels (of 255)."""
     kw = {"width": 320, "height": 240, "fps": 2, "overlay": False}
     frames = np.stack(list(video.render_frames(replay_10, antialias="msaa", **kw)))
     samples = video.frame_samples(replay_10, fps=2)
     assert len(frames) == len(samples) > 5
-    np.testing.assert_array_equal(frames, _renderer_frames(replay_10, samples, 320, 240, tmp_path))
+    reference = _renderer_frames(replay_10, samples, 320, 240, tmp_path)
+    args = [str(tmp_path / n) for n in ("m.pkl", "s.npy")] + ["240", "320"]
+    subprocess.run([sys.executable, "-c", _OFFSCREEN, *args, str(tmp_path / "g.npy")], check=True)
+    np.testing.assert_array_equal(np.load(tmp_path / "g.npy"), reference)
+    error = np.abs(frames.astype(int) - reference).max(-1)
+    assert 0 < (error > 0).mean() < 0.01
+    assert error.max() <= 2
+    assert _psnr(frames, reference) > 70
+
+
+def _grid_quads(size: np.ndarray) -> int:
+    """The quads of MuJoCo's grid for a finite plane of ``size`` (makePlane, mjMAXPLANEGRID 200)."""
+    count = 1
+    for k in range(2):
+        step = max(size[2], size[k] / 198)
+        n = int(math.floor(size[k] / step))
+        count *= n - n % 2 + 2
+    return count
+
+
+@pytest.mark.parametrize("model", ["aoustin7", "kaddar9", "roussel4"])
+def test_plane_grids_keep_the_texture_and_cover_mujocos_grid(model):
+    """The infinite floor's finite grid covers MuJoCo's 200 x 200 grid (2.1 zfar + 2 texture
+    periods across), has at most 52 x 52 quads, and its texture coordinate, with the scene's
+    texture repeat that `plane_grids` returns, equals MuJoCo's modulo whole texture periods."""
+    from replay import _video_worker as worker
+
+    m = models.load_model(model).model
+    before = m.geom_size.copy()
+    floor = m.geom("floor").id
+    zfar = m.vis.map.zfar * m.stat.extent
+    saved, repeats = worker.plane_grids(m, worker.PLANE_CELLS)
+    np.testing.assert_array_equal(saved, before)
+    assert list(repeats) == [floor]  # the only plane
+    np.testing.assert_array_equal(np.delete(m.geom_size, floor, 0), np.delete(before, floor, 0))
+    size, texrepeat = m.geom_size[floor], m.mat_texrepeat[m.geom_matid[floor]]
+    assert _grid_quads(size) <= (worker.PLANE_CELLS + 2) ** 2 < 200**2 / 10
+    x = np.linspace(-1.05 * zfar, 1.05 * zfar, 2001)
+    for k in range(2):
+        assert size[k] >= 1.05 * zfar + 2 / texrepeat[k]  # MuJoCo's grid's half width
+        mujoco_s = texrepeat[k] * 0.5 * x - 0.5  # an infinite plane's: u = x / 2
+        grid_s = repeats[floor][k] * (x + size[k]) / (2 * size[k]) - 0.5  # finite: (x + R) / 2R
+        turns = grid_s - mujoco_s
+        np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+
+
+def test_plane_grids_leave_finite_planes_and_take_untextured_ones():
+    from replay import _video_worker as worker
+
+    spec = mujoco.MjSpec()
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 3, 0.1])
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.1])
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 4, 0.1])
+    m = spec.compile()
+    _, repeats = worker.plane_grids(m, 10)
+    assert list(repeats) == [1]
+    np.testing.assert_array_equal(m.geom_size[[0, 2]], [[2, 3, 0.1], [0, 4, 0.1]])
+    half = m.geom_size[1, 0]
+    assert half % 2 == 0 and half >= 1.05 * m.vis.map.zfar * m.stat.extent  # texture period 2
+    np.testing.assert_array_equal(repeats[1], [half, half])
+    assert _grid_quads(m.geom_size[1]) <= 12**2
 
 
 def test_video_frames_match_fresh_renders(replay_10, tmp_path):
