@@ -134,9 +134,11 @@ def plane_grids(model: mujoco.MjModel, cells: int) -> tuple[np.ndarray, dict[int
     MuJoCo's grid (`Offscreen.render` sets the returned repeats in the scene). The plane is
     then drawn with the same pixels but for rounding: its lighting is uniform over a flat plane
     (directional lights) but for a negligible specular term, and its texture and depth are
-    interpolated exactly on any grid. On the three scenes (demo frames, 640x480, FXAA) 0.5 % of
-    the pixels differ, by 1-2 levels almost all (PSNR 74.5 dB against MuJoCo's grid), for a
-    frame of ~14 ms against ~25 ms; with shadows 49 dB.
+    interpolated exactly on any grid. On the three scenes (demo frames, 640x480, FXAA) 0.4 % of
+    the pixels differ, by 1-2 levels almost all (PSNR 75 dB against MuJoCo's grid), for a frame
+    of ~12 ms against ~18 ms. With shadows the plane's lit and shadowed parts differ by a few
+    levels over the grid's triangles (30 % of the pixels, PSNR 49 dB) for 7 % less time: a video
+    with shadows keeps MuJoCo's grid (`serve`).
 
     Args:
         model: the scene; its ``geom_size`` is changed for its infinite planes: restore it
@@ -359,7 +361,11 @@ def serve(view: View, requests: int, frames: int) -> None:
     try:
         data = mujoco.MjData(view.model)
         out = np.empty((view.height, view.width, 3), dtype=np.uint8)
-        with Offscreen(view.model, view.width, view.height, view.camera, view.antialias) as r:
+        # with shadows MuJoCo's grid: its lighting there is per vertex (see `plane_grids`)
+        cells = None if view.shadows else PLANE_CELLS
+        with Offscreen(
+            view.model, view.width, view.height, view.camera, view.antialias, cells
+        ) as r:
             mujoco.mj_forward(view.model, data)
             r.render(data, view.shadows, out)  # Mesa compiles its shaders here, before the states
             job = read_blob(requests)

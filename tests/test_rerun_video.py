@@ -362,21 +362,22 @@ with mujoco.Renderer(m, height=int(sys.argv[3]), width=int(sys.argv[4])) as r:
         mujoco.mj_forward(m, d)
         for _ in range(2):  # the second places the floor plane around this frame's camera
             r.update_scene(d, camera="track")
-        r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = sys.argv[6] == "shadows"
         frames.append(r.render())
 np.save(sys.argv[5], np.stack(frames))
 """
 
 
-def _renderer_frames(result, samples, width, height, tmp_path) -> np.ndarray:
-    """The obvious reference: mujoco.Renderer through the track camera, shadows off, run in a
-    separate process (an EGL display opened in the test process would make the video's render
-    processes start from a fresh interpreter instead of a fork)."""
+def _renderer_frames(result, samples, width, height, tmp_path, shadows=False) -> np.ndarray:
+    """The obvious reference: mujoco.Renderer through the track camera, run in a separate
+    process (an EGL display opened in the test process would make the video's render processes
+    start from a fresh interpreter instead of a fork)."""
     m = models.load_model(result.model, **result.variant).model
     (tmp_path / "m.pkl").write_bytes(pickle.dumps(m))
     np.save(tmp_path / "s.npy", np.hstack([result.qpos[samples], result.qvel[samples]]))
     args = [str(tmp_path / n) for n in ("m.pkl", "s.npy")] + [str(height), str(width)]
-    subprocess.run([sys.executable, "-c", _RENDERER, *args, str(tmp_path / "f.npy")], check=True)
+    args += [str(tmp_path / "f.npy"), "shadows" if shadows else "plain"]
+    subprocess.run([sys.executable, "-c", _RENDERER, *args], check=True)
     return np.load(tmp_path / "f.npy")
 
 
@@ -431,6 +432,16 @@ def test_msaa_frames_are_mujoco_renderer_frames_but_for_the_floor_grid(replay_10
     assert 0 < (error > 0).mean() < 0.01
     assert error.max() <= 2
     assert _psnr(frames, reference) > 70
+
+
+def test_shadowed_frames_keep_mujocos_floor_grid(replay_10, tmp_path):
+    """With shadows the floor's lighting is per vertex: the video keeps MuJoCo's grid, and its
+    ``msaa`` frames are `mujoco.Renderer`'s with shadows, pixel for pixel."""
+    kw = {"width": 160, "height": 120, "fps": 1, "overlay": False, "shadows": True}
+    frames = np.stack(list(video.render_frames(replay_10, antialias="msaa", **kw)))
+    samples = video.frame_samples(replay_10, fps=1)
+    reference = _renderer_frames(replay_10, samples, 160, 120, tmp_path, shadows=True)
+    np.testing.assert_array_equal(frames, reference)
 
 
 def _grid_quads(size: np.ndarray) -> int:
