@@ -159,7 +159,7 @@ def plane_grids(model: mujoco.MjModel, cells: int) -> tuple[np.ndarray, dict[int
         half, rep = np.empty(2), np.empty(2)
         for k in range(2):
             texrepeat = float(model.mat_texrepeat[mat, k]) if mat >= 0 else 0.0
-            # MuJoCo's grid spacing (mjMAXPLANEGRID cells) and the texture's period along k
+            # MuJoCo's size increment sX along k (makePlane) and the texture's period
             step = 2 / texrepeat if texrepeat > 0 else 2.1 * zfar / (_MAX_PLANE_GRID - 2)
             period = 2 / texrepeat if texrepeat > 0 else 2.0
             # a whole number of texture periods, covering MuJoCo's grid (2.1 zfar + 2 step)
