@@ -51,11 +51,6 @@ FIELDS = (
 )  # fmt: skip
 
 
-def _variables(name: str, row: dict) -> np.ndarray:
-    """The committed optimum's variables (`_point`'s)."""
-    return np.array(_point(name, row)["state"]["x"])
-
-
 def _point(name: str, row: dict) -> dict:
     """The committed optimum's stored point (its params, result and state).
 
@@ -129,7 +124,7 @@ def main() -> None:
                 continue
             if only and _key(row["arms"], row["k"], row["speed"]) not in only:
                 continue
-            x = _variables(name, row)
+            x = np.array(_point(name, row)["state"]["x"])  # the committed optimum
             if row["replay_wbcs_cause"] == "missed_event":
                 plan = [(0.02, None), (0.04, None)]
             else:

@@ -38,8 +38,6 @@ import time
 from multiprocessing import Pool
 from pathlib import Path
 
-import numpy as np
-
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "docs"))
@@ -48,8 +46,7 @@ from gait_margins import SWEEPS, _key, _point  # noqa: E402
 
 import replay  # noqa: E402
 from gaitsim import atomic  # noqa: E402
-from gaitsim.app import sweep  # noqa: E402
-from gaitsim.gaits import cyclic  # noqa: E402
+from gaitsim.app import reverdict  # noqa: E402
 
 TIMECONSTS = (0.0025, 0.00125, 0.000625, 0.0003125)  # s; the model's is 0.01
 CONTROLLERS = ("wbc", "wbc-soft")
@@ -75,10 +72,7 @@ def _replays(job: tuple) -> list[dict]:
     """Every contact and controller of one committed optimum (sweep, row, contacts, controllers)."""
     name, row, timeconsts, controllers, seated = job
     arms, speed, k = row["arms"], float(row["speed"]), float(row["k"])
-    point = _point(name, row)  # the stored optimum: its params and variables
-    problem = sweep.cyclic_problem(point["params"])
-    x = np.asarray(point["state"]["x"], float)
-    traj = cyclic.optimize(problem, x, maxiter=0).trajectory(refine=10)
+    traj = reverdict.point_trajectory(_point(name, row))  # the stored optimum
     rows = []
     for tc in timeconsts:
         for controller in controllers:

@@ -368,32 +368,7 @@ np.save(sys.argv[5], np.stack(frames))
 """
 
 
-def _renderer_frames(result, samples, width, height, tmp_path, shadows=False) -> np.ndarray:
-    """The obvious reference: mujoco.Renderer through the track camera, run in a separate
-    process (an EGL display opened in the test process would make the video's render processes
-    start from a fresh interpreter instead of a fork)."""
-    m = models.load_model(result.model, **result.variant).model
-    (tmp_path / "m.pkl").write_bytes(pickle.dumps(m))
-    np.save(tmp_path / "s.npy", np.hstack([result.qpos[samples], result.qvel[samples]]))
-    args = [str(tmp_path / n) for n in ("m.pkl", "s.npy")] + [str(height), str(width)]
-    args += [str(tmp_path / "f.npy"), "shadows" if shadows else "plain"]
-    subprocess.run([sys.executable, "-c", _RENDERER, *args], check=True)
-    return np.load(tmp_path / "f.npy")
-
-
-def _children() -> set[int]:
-    """The child processes of this process, running or zombies (Linux)."""
-    out = set()
-    for task in Path("/proc/self/task").iterdir():
-        out |= {int(p) for p in (task / "children").read_text().split()}
-    return out
-
-
-def _psnr(a: np.ndarray, b: np.ndarray) -> float:
-    mse = np.mean((a.astype(float) - b.astype(float)) ** 2)
-    return float(10 * np.log10(255**2 / mse))
-
-
+# the video's own renderer on MuJoCo's floor grid (`_renderer_frames`' arguments; no shadows)
 _OFFSCREEN = """
 import os, pickle, sys
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -416,6 +391,35 @@ np.save(sys.argv[5], np.stack(frames))
 """
 
 
+def _renderer_frames(
+    result, samples, width, height, tmp_path, shadows=False, script=_RENDERER
+) -> np.ndarray:
+    """The obvious reference: mujoco.Renderer through the track camera (or another ``script``
+    of the same arguments), run in a separate process (an EGL display opened in the test
+    process would make the video's render processes start from a fresh interpreter instead of
+    a fork)."""
+    m = models.load_model(result.model, **result.variant).model
+    (tmp_path / "m.pkl").write_bytes(pickle.dumps(m))
+    np.save(tmp_path / "s.npy", np.hstack([result.qpos[samples], result.qvel[samples]]))
+    args = [str(tmp_path / n) for n in ("m.pkl", "s.npy")] + [str(height), str(width)]
+    args += [str(tmp_path / "f.npy"), "shadows" if shadows else "plain"]
+    subprocess.run([sys.executable, "-c", script, *args], check=True)
+    return np.load(tmp_path / "f.npy")
+
+
+def _children() -> set[int]:
+    """The child processes of this process, running or zombies (Linux)."""
+    out = set()
+    for task in Path("/proc/self/task").iterdir():
+        out |= {int(p) for p in (task / "children").read_text().split()}
+    return out
+
+
+def _psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = np.mean((a.astype(float) - b.astype(float)) ** 2)
+    return float(10 * np.log10(255**2 / mse))
+
+
 def test_msaa_frames_are_mujoco_renderer_frames_but_for_the_floor_grid(replay_10, tmp_path):
     """With MuJoCo's own grid for the infinite floor, the frames are `mujoco.Renderer`'s, pixel
     for pixel; with the video's coarser grid (`_video_worker.plane_grids`) they differ from
@@ -425,9 +429,8 @@ def test_msaa_frames_are_mujoco_renderer_frames_but_for_the_floor_grid(replay_10
     samples = video.frame_samples(replay_10, fps=2)
     assert len(frames) == len(samples) > 5
     reference = _renderer_frames(replay_10, samples, 320, 240, tmp_path)
-    args = [str(tmp_path / n) for n in ("m.pkl", "s.npy")] + ["240", "320"]
-    subprocess.run([sys.executable, "-c", _OFFSCREEN, *args, str(tmp_path / "g.npy")], check=True)
-    np.testing.assert_array_equal(np.load(tmp_path / "g.npy"), reference)
+    mujoco_grid = _renderer_frames(replay_10, samples, 320, 240, tmp_path, script=_OFFSCREEN)
+    np.testing.assert_array_equal(mujoco_grid, reference)
     error = np.abs(frames.astype(int) - reference).max(-1)
     assert 0 < (error > 0).mean() < 0.01
     assert error.max() <= 2

@@ -19,7 +19,25 @@ from typing import Any
 
 from gaitsim.errors import ModelError
 
-__all__ = ["reverdict_point", "reverdict_sweep"]
+__all__ = ["point_trajectory", "reverdict_point", "reverdict_sweep"]
+
+
+def point_trajectory(record: dict[str, Any]):
+    """The fine-grid `GaitTrajectory` of a stored cyclic point's optimum.
+
+    The stored variables (``state["x"]``) are evaluated, not re-optimised; the trajectory's
+    provenance holds its fine-grid check.
+    """
+    import numpy as np
+
+    from gaitsim.app import sweep
+    from gaitsim.gaits import cyclic
+
+    p = record["params"]
+    gait = cyclic.optimize(
+        sweep.cyclic_problem(p), np.asarray(record["state"]["x"], float), maxiter=0
+    )
+    return gait.trajectory(refine=int(p.get("refine", 10)))
 
 
 def reverdict_point(
@@ -30,17 +48,12 @@ def reverdict_point(
     ``controllers``: only those controllers' verdicts (`gaitsim.app.sweep.VERDICT_PREFIXES`);
     None: all.
     """
-    import numpy as np
-
     from gaitsim.app import sweep
-    from gaitsim.gaits import cyclic
 
     p, state = record["params"], record.get("state") or {}
     if record.get("status") != "ok" or not state.get("x"):
         return record
-    problem = sweep.cyclic_problem(p)
-    gait = cyclic.optimize(problem, np.asarray(state["x"], float), maxiter=0)
-    traj = gait.trajectory(refine=int(p.get("refine", 10)))
+    traj = point_trajectory(record)
     row = dict(record["result"])
     row["fine_check_passed"] = bool(traj.provenance.solver["fine_check"]["passed"])
     row.update(sweep.cyclic_verdicts(traj, int(p.get("replay_steps", 10)), controllers))
